@@ -1,0 +1,223 @@
+"""The ``bridgenav`` command: one subcommand per flow.
+
+Prefect is imported only inside commands, after the warehouse is known, so that its state lives
+in ``<warehouse>/.prefect`` and nothing touches the network.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from flows.prefect_env import configure_prefect, warehouse_root
+
+app = typer.Typer(
+    name="bridgenav",
+    help="Find the object a person photographed in a robot's exploration logs.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+bench_app = typer.Typer(help="Benchmarks that print JSON.", no_args_is_help=True)
+photos_app = typer.Typer(help="Register user photos of objects to find.", no_args_is_help=True)
+app.add_typer(bench_app, name="bench")
+app.add_typer(photos_app, name="photos")
+
+
+class _State:
+    warehouse: Path = warehouse_root()
+    verbose: bool = False
+
+
+WarehouseOpt = Annotated[
+    Path | None,
+    typer.Option("--warehouse", help="Warehouse root (default: $BRIDGENAV_WAREHOUSE or ./warehouse)."),
+]
+
+
+@app.callback()
+def _main(
+    warehouse: WarehouseOpt = None,
+    verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Show Prefect's logs.")] = False,
+) -> None:
+    _State.warehouse = warehouse_root(warehouse)
+    _State.verbose = verbose
+
+
+def _prefect() -> Path:
+    """Configure Prefect for this warehouse; call before importing any flow module."""
+    configure_prefect(_State.warehouse, _State.verbose)
+    return _State.warehouse
+
+
+def _not_available(command: str, needs: str) -> None:
+    typer.echo(f"bridgenav {command}: not available in this version ({needs}).", err=True)
+    raise typer.Exit(code=2)
+
+
+def _print_json(obj: Any) -> None:
+    typer.echo(json.dumps(obj, indent=2, sort_keys=True, default=str))
+
+
+@app.command()
+def world(
+    out: Annotated[Path, typer.Option("--out", help="Folder to write the world into.")],
+    seed: Annotated[int, typer.Option(help="Random seed; same seed, same bytes.")] = 0,
+    small: Annotated[bool, typer.Option("--small", help="Few frames and objects, for tests.")] = False,
+    assets: Annotated[
+        Path | None, typer.Option(help="Folder of real scanned meshes to place among objects.")
+    ] = None,
+    fmt: Annotated[
+        list[str] | None, typer.Option("--format", help="ros1, ros2 or mcap (repeatable).")
+    ] = None,
+    odometry: Annotated[bool, typer.Option(help="Write wheel odometry and TF.")] = True,
+    lidar: Annotated[bool, typer.Option(help="Write 3D LiDAR scans.")] = True,
+) -> None:
+    """Generate the demo world: a home as a robot log, phone photos and ground truth."""
+    _prefect()
+    try:
+        from flows.world import world_flow
+    except ImportError:
+        _not_available("world", "the demo world generator is not built yet")
+    summary = world_flow(
+        out_dir=out, seed=seed, small=small, assets=assets,
+        formats=tuple(fmt or ["ros1"]), odometry=odometry, lidar=lidar,
+    )
+    _print_json(summary)
+
+
+@app.command()
+def ingest(
+    logs: Annotated[list[Path], typer.Argument(help="ROS1 .bag, ROS2 .db3/.mcap, or frame folders.")],
+    robot_id: Annotated[str | None, typer.Option(help="Robot that recorded the logs.")] = None,
+    env_id: Annotated[str | None, typer.Option(help="Environment (home) the logs are of.")] = None,
+    manifest: Annotated[
+        Path | None, typer.Option(help="CSV with columns path,robot_id,env_id[,log_id].")
+    ] = None,
+    rgb_topic: Annotated[str | None, typer.Option(help="RGB image topic.")] = None,
+    depth_topic: Annotated[str | None, typer.Option(help="Depth image topic.")] = None,
+    camera_info_topic: Annotated[str | None, typer.Option(help="CameraInfo topic.")] = None,
+    odom_topic: Annotated[str | None, typer.Option(help="Odometry topic.")] = None,
+    lidar_topic: Annotated[str | None, typer.Option(help="PointCloud2 topic.")] = None,
+    world_frame: Annotated[str | None, typer.Option(help="TF frame used as the world.")] = None,
+    max_frames: Annotated[int | None, typer.Option(help="Read at most this many frames.")] = None,
+    pose_method: Annotated[
+        str, typer.Option(help="auto, odometry, kiss_icp_lidar, kiss_icp_depth, rgbd_odometry.")
+    ] = "auto",
+    force: Annotated[bool, typer.Option(help="Recompute even when cached.")] = False,
+) -> None:
+    """Read logs into the frames table and estimate a camera pose for every frame."""
+    root = _prefect()
+    from flows.ingest import ingest_flow
+    from tasks.logs.manifest import resolve_logs
+
+    entries = resolve_logs(logs, manifest, robot_id, env_id)
+    options = {
+        "rgb_topic": rgb_topic, "depth_topic": depth_topic,
+        "camera_info_topic": camera_info_topic, "odom_topic": odom_topic,
+        "lidar_topic": lidar_topic, "world_frame": world_frame, "max_frames": max_frames,
+    }
+    summary = ingest_flow(
+        warehouse=root, logs=entries, options={k: v for k, v in options.items() if v is not None},
+        pose_method=pose_method, force=force,
+    )
+    _print_json(summary)
+
+
+def _later(name: str, needs: str, doc: str) -> None:
+    def command(
+        args: Annotated[list[str] | None, typer.Argument(help="Arguments.")] = None,
+    ) -> None:
+        _not_available(name, needs)
+
+    command.__doc__ = doc
+    app.command(name=name, context_settings={"allow_extra_args": True,
+                                             "ignore_unknown_options": True})(command)
+
+
+_later("run", "deblur, segmentation, mapping and crops are not built yet",
+       "Take a log from raw to crops: ingest, poses, deblur, segment, map, crops.")
+_later("import-crops", "training and evaluation are not built yet",
+       "Import an external crop dataset (robot/, photos/train/, photos/query/).")
+_later("train", "training is not built yet",
+       "Fine-tune an image encoder (simview, crossia, crossia_dann).")
+_later("embed", "embedding is not built yet", "Embed crops and photos with a model version.")
+_later("evaluate", "evaluation is not built yet", "Compute SR/MRR/MR for the current data.")
+_later("benchmark", "training and evaluation are not built yet",
+       "Reproduce the paper's tables on the demo world.")
+_later("locate", "retrieval and the navigation map are not built yet",
+       "Turn a query photo into a navigation goal.")
+_later("nightly", "the nightly flow is not built yet",
+       "Discover new logs and rebuild maps, encoders, embeddings and evaluations.")
+_later("demo", "the nightly flow is not built yet",
+       "Build the demo world and run the whole pipeline on it.")
+
+
+@photos_app.command("add")
+def photos_add(
+    folder: Annotated[Path, typer.Argument(help="Folder with train/<object>/ and query/<object>/.")],
+) -> None:
+    """Register user photos (EXIF-rotated, RGB, content-hashed, originals kept)."""
+    _not_available("photos add", "photo registration is not built yet")
+
+
+@bench_app.command("ingest")
+def bench_ingest(
+    data: Annotated[
+        Path | None, typer.Option(help="Shared data folder (default: $BRIDGENAV_DATA).")
+    ] = None,
+    frames: Annotated[int, typer.Option(help="7-Scenes frames per log kind.")] = 300,
+) -> None:
+    """Ingest frames/s for each log kind, and pose accuracy/speed per estimator."""
+    from tasks.bench_ingest import run_bench_ingest
+
+    _print_json(run_bench_ingest(_data_root(data), frames))
+
+
+@bench_app.command("map")
+def bench_map() -> None:
+    """Map and crop quality on the demo world."""
+    _not_available("bench map", "mapping is not built yet")
+
+
+@bench_app.command("eval")
+def bench_eval() -> None:
+    """Ranking and metrics speed, product path vs numpy."""
+    _not_available("bench eval", "evaluation is not built yet")
+
+
+@app.command()
+def status() -> None:
+    """List stages per log with their latest run and whether their cache is current."""
+    from tasks.warehouse.status import stage_status
+
+    rows = stage_status(_State.warehouse)
+    if not rows:
+        typer.echo(f"no stage has run in {_State.warehouse} yet")
+        return
+    for r in rows:
+        typer.echo(
+            f"{r['env_id']:<12} {r['log_id'] or '-':<24} {r['stage']:<10} {r['status']:<7} "
+            f"{r['cache']:<8} {r['fingerprint'][:12]}  {r['finished']}  {r['wall_s']:.2f}s"
+        )
+
+
+def _data_root(explicit: Path | None) -> Path:
+    if explicit is not None:
+        return explicit
+    env = os.environ.get("BRIDGENAV_DATA")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        sys.exit(130)

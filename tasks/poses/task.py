@@ -1,0 +1,37 @@
+"""Prefect task: the poses stage of one log, cached on its frames/scans and the pose config."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from prefect import task
+
+from tasks.logs.manifest import LogEntry
+from tasks.poses import PoseConfig, estimate_poses
+from tasks.stage_specs import POSES
+from tasks.warehouse.stages import StageKey, run_stage
+from tasks.warehouse.store import read_partition
+
+
+@task(name="estimate-poses")
+def poses_task(
+    warehouse: Path, entry: LogEntry, frames_fp: str, method: str, force: bool, progress: bool
+) -> dict[str, Any]:
+    config = PoseConfig(method=method)  # type: ignore[arg-type]
+    values = {"env_id": entry.env_id, "log_id": entry.log_id}
+
+    def compute(fp: str) -> tuple[dict[str, Any], dict[str, Any]]:
+        frames = read_partition(warehouse, "frames", values)
+        scans = read_partition(warehouse, "scans", values)
+        poses, report = estimate_poses(frames, scans, config, fp, progress=progress)
+        return {"poses": poses}, asdict(report)
+
+    outcome = run_stage(
+        warehouse, POSES, StageKey(entry.env_id, entry.robot_id, entry.log_id),
+        inputs={"frames": frames_fp}, params=config.model_dump(), seed=None,
+        compute=compute, force=force,
+    )
+    return {"fingerprint": outcome.fingerprint, "cached": outcome.cached,
+            "rows": outcome.n_rows, "wall_s": round(outcome.wall_s, 3), **outcome.detail}

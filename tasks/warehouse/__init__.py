@@ -1,0 +1,1 @@
+"""Warehouse I/O: atomic Parquet partitions, fingerprints, the DuckDB catalog."""

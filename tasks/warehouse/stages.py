@@ -1,0 +1,138 @@
+"""Stage bookkeeping: content-addressed cache checks and the stage_runs audit table.
+
+A stage's fingerprint hashes its input fingerprints, its parameters, its seed and the source of
+the code that computes it.  Its output partitions record that fingerprint; when they already
+hold it the stage is skipped.  Every execution, computed or cached, appends a stage_runs row.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+
+from tasks.warehouse.fingerprint import code_version, fingerprint_json, source_fingerprint
+from tasks.warehouse.store import partition_fingerprint, write_partition
+
+
+@dataclass(frozen=True)
+class StageKey:
+    """Who a stage run belongs to: a log of a robot in an environment, or a whole environment."""
+
+    env_id: str
+    robot_id: str | None = None
+    log_id: str | None = None
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    name: str
+    code: tuple[str, ...]  # source paths whose edits invalidate the stage, e.g. "tasks/ingest"
+    outputs: tuple[str, ...]  # tables it writes
+
+
+@dataclass
+class StageOutcome:
+    stage: str
+    fingerprint: str
+    cached: bool
+    n_rows: int = 0
+    wall_s: float = 0.0
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+def stage_fingerprint(
+    spec: StageSpec, inputs: Mapping[str, str], params: Mapping[str, Any], seed: int | None
+) -> str:
+    return fingerprint_json(
+        {
+            "stage": spec.name,
+            "code": source_fingerprint(*spec.code),
+            "inputs": dict(inputs),
+            "params": dict(params),
+            "seed": seed,
+        }
+    )
+
+
+def is_cached(
+    root: Path, spec: StageSpec, partitions: Sequence[Mapping[str, object]], fingerprint: str
+) -> bool:
+    """True when every output partition already holds rows made from this fingerprint."""
+    return all(
+        partition_fingerprint(root, table, values) == fingerprint
+        for table in spec.outputs
+        for values in partitions
+    )
+
+
+def record_stage_run(
+    root: Path,
+    key: StageKey,
+    outcome: StageOutcome,
+    params: Mapping[str, Any],
+    inputs: Mapping[str, str],
+    seed: int | None,
+    started_ns: int,
+    status: str | None = None,
+) -> None:
+    finished = time.time_ns()
+    row = {
+        "robot_id": [key.robot_id],
+        "env_id": [key.env_id],
+        "log_id": [key.log_id],
+        "stage": [outcome.stage],
+        "params_json": [json.dumps(dict(params), sort_keys=True, default=str)],
+        "input_fingerprints_json": [json.dumps(dict(inputs), sort_keys=True)],
+        "seed": [seed],
+        "code_version": [code_version()],
+        "status": [status or ("cached" if outcome.cached else "done")],
+        "started_ns": [started_ns],
+        "finished_ns": [finished],
+        "wall_s": [(finished - started_ns) / 1e9],
+        "n_rows": [outcome.n_rows],
+        "detail_json": [json.dumps(outcome.detail, sort_keys=True, default=str)],
+        "fingerprint": [outcome.fingerprint],
+    }
+    write_partition(root, "stage_runs", pa.table(row), outcome.fingerprint, replace=False)
+
+
+def run_stage(
+    root: Path,
+    spec: StageSpec,
+    key: StageKey,
+    *,
+    inputs: Mapping[str, str],
+    params: Mapping[str, Any],
+    seed: int | None,
+    compute: Any,
+    force: bool = False,
+) -> StageOutcome:
+    """Run ``compute(fingerprint) -> (tables, detail)`` unless its outputs already hold it.
+
+    ``tables`` maps each output table name to the rows of this key's partition.  Outputs are
+    written one partition file each (atomically), then the run is recorded in stage_runs.
+    """
+    started = time.time_ns()
+    fp = stage_fingerprint(spec, inputs, params, seed)
+    values = {"env_id": key.env_id, "log_id": key.log_id}
+    if not force and is_cached(root, spec, [values], fp):
+        outcome = StageOutcome(spec.name, fp, cached=True)
+    else:
+        tables, detail = compute(fp)
+        meta = {"inputs": dict(inputs), "params": dict(params), "seed": seed,
+                "code_version": code_version(), "stage": spec.name}
+        n_rows = 0
+        for name in spec.outputs:
+            table = tables[name]
+            write_partition(root, name, table, fp, metadata=meta, values=values)
+            n_rows += table.num_rows
+        outcome = StageOutcome(spec.name, fp, cached=False, n_rows=n_rows, detail=detail)
+    outcome.wall_s = (time.time_ns() - started) / 1e9
+    record_stage_run(root, key, outcome, params, inputs, seed, started)
+    return outcome
