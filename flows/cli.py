@@ -15,6 +15,7 @@ from typing import Annotated, Any
 import typer
 
 from flows.prefect_env import configure_prefect, warehouse_root
+from tasks.torch_runtime import tune_malloc
 
 app = typer.Typer(
     name="bridgenav",
@@ -217,7 +218,12 @@ def _data_root(explicit: Path | None) -> Path:
 
 
 def main() -> None:
+    tune_malloc()
     try:
         app()
     except KeyboardInterrupt:
         sys.exit(130)
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        # Input problems (bad logs, photos, manifests) carry a message naming the culprit.
+        typer.echo(f"bridgenav: error: {exc}", err=True)
+        sys.exit(1)

@@ -98,6 +98,39 @@ _SPECS = [
         "Camera pose in the world frame for every frame, and which estimator gave it.",
     ),
     TableSpec(
+        "deblurred",
+        1,
+        pa.schema(
+            [
+                ROBOT, ENV, LOG,
+                _f("deblur", pa.string()),
+                _f("frame_idx", pa.int32()),
+                _f("rgb_format", pa.string()),
+                _f("rgb", pa.binary()),
+                _f("blur_score", pa.float32()),
+                FP,
+            ]
+        ),
+        ("env_id", "log_id", "deblur"),
+        "Deblurred RGB frames of a log under one deblur method (absent for 'none').",
+    ),
+    TableSpec(
+        "segments",
+        1,
+        pa.schema(
+            [
+                ROBOT, ENV, LOG,
+                _f("deblur", pa.string()),
+                _f("frame_idx", pa.int32()),
+                _f("n_segments", pa.int32()),
+                _f("labels_png", pa.binary()),  # uint16 label image, 0 = no object candidate
+                FP,
+            ]
+        ),
+        ("env_id", "log_id", "deblur"),
+        "Per-frame object-candidate segments (label images) before fusion into the map.",
+    ),
+    TableSpec(
         "instances",
         1,
         pa.schema(
@@ -139,6 +172,7 @@ _SPECS = [
         pa.schema(
             [
                 ROBOT, ENV, LOG, _f("map_version", pa.string()),
+                _f("deblur", pa.string()),
                 _f("crop_id", pa.string()),
                 _f("frame_idx", pa.int32()),
                 _f("stamp_ns", pa.int64()),
@@ -151,7 +185,7 @@ _SPECS = [
                 FP,
             ]
         ),
-        ("env_id", "log_id"),
+        ("env_id", "map_version", "log_id"),
         "Square object crops cut from frames by the ray-cast instance masks (JPEG bytes).",
     ),
     TableSpec(
@@ -297,6 +331,7 @@ _SPECS = [
                 _f("robot_id", pa.string(), nullable=True), ENV,
                 _f("log_id", pa.string(), nullable=True),
                 _f("stage", pa.string()),
+                _f("partition_json", pa.string()),  # key values of the partitions it wrote
                 _f("params_json", pa.string()),
                 _f("input_fingerprints_json", pa.string()),
                 _f("seed", pa.int64(), nullable=True),

@@ -80,6 +80,7 @@ def record_stage_run(
     seed: int | None,
     started_ns: int,
     status: str | None = None,
+    partition: Mapping[str, object] | None = None,
 ) -> None:
     finished = time.time_ns()
     row = {
@@ -87,6 +88,7 @@ def record_stage_run(
         "env_id": [key.env_id],
         "log_id": [key.log_id],
         "stage": [outcome.stage],
+        "partition_json": [json.dumps(dict(partition or {}), sort_keys=True, default=str)],
         "params_json": [json.dumps(dict(params), sort_keys=True, default=str)],
         "input_fingerprints_json": [json.dumps(dict(inputs), sort_keys=True)],
         "seed": [seed],
@@ -112,15 +114,18 @@ def run_stage(
     seed: int | None,
     compute: Any,
     force: bool = False,
+    partition: Mapping[str, object] | None = None,
 ) -> StageOutcome:
     """Run ``compute(fingerprint) -> (tables, detail)`` unless its outputs already hold it.
 
-    ``tables`` maps each output table name to the rows of this key's partition.  Outputs are
-    written one partition file each (atomically), then the run is recorded in stage_runs.
+    ``tables`` maps each output table name to the rows of this key's partition, whose key
+    values are ``partition`` (default: the key's env_id and log_id).  Outputs are written one
+    partition file each (atomically), then the run is recorded in stage_runs.
     """
     started = time.time_ns()
     fp = stage_fingerprint(spec, inputs, params, seed)
-    values = {"env_id": key.env_id, "log_id": key.log_id}
+    values = dict(partition) if partition is not None else {
+        "env_id": key.env_id, "log_id": key.log_id}
     if not force and is_cached(root, spec, [values], fp):
         outcome = StageOutcome(spec.name, fp, cached=True)
     else:
@@ -134,5 +139,5 @@ def run_stage(
             n_rows += table.num_rows
         outcome = StageOutcome(spec.name, fp, cached=False, n_rows=n_rows, detail=detail)
     outcome.wall_s = (time.time_ns() - started) / 1e9
-    record_stage_run(root, key, outcome, params, inputs, seed, started)
+    record_stage_run(root, key, outcome, params, inputs, seed, started, partition=values)
     return outcome

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
+import json
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +12,8 @@ from tasks.warehouse.catalog import connect, refresh_catalog
 from tasks.warehouse.store import partition_fingerprint
 
 _LATEST = """
-SELECT env_id, robot_id, log_id, stage, status, fingerprint, finished_ns, wall_s
+SELECT env_id, robot_id, log_id, stage, status, fingerprint, finished_ns, wall_s,
+       partition_json
 FROM (
     SELECT *, row_number() OVER (
         PARTITION BY env_id, coalesce(log_id, ''), stage ORDER BY finished_ns DESC) AS k
@@ -47,8 +49,8 @@ def _cache_state(root: Path, run: dict[str, Any]) -> str:
     spec = STAGES.get(run["stage"])
     if run["status"] == "failed":
         return "failed"
-    if spec is None or run["log_id"] is None:
+    values = json.loads(run["partition_json"] or "{}")
+    if spec is None or not values:
         return "unknown"
-    values = {"env_id": run["env_id"], "log_id": run["log_id"]}
     held = {partition_fingerprint(root, t, values) for t in spec.outputs}
     return "current" if held == {run["fingerprint"]} else "stale"
