@@ -130,6 +130,61 @@ def ingest(
     _print_json(summary)
 
 
+def _parse_sets(values: list[str] | None) -> dict[str, dict[str, Any]]:
+    """``--set segment.min_segment_area_px=200`` -> {"segment": {"min_segment_area_px": 200}}."""
+    out: dict[str, dict[str, Any]] = {"segment": {}, "map": {}, "crops": {}}
+    for item in values or []:
+        key, sep, raw = item.partition("=")
+        stage, dot, name = key.partition(".")
+        if not sep or not dot or stage not in out:
+            raise typer.BadParameter(
+                f"{item!r}: expected STAGE.PARAM=VALUE with STAGE one of {', '.join(out)}")
+        try:
+            value: Any = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        out[stage][name] = value
+    return out
+
+
+@app.command()
+def run(
+    logs: Annotated[list[Path], typer.Argument(help="ROS1 .bag, ROS2 .db3/.mcap, or frame folders.")],
+    robot_id: Annotated[str | None, typer.Option(help="Robot that recorded the logs.")] = None,
+    env_id: Annotated[str | None, typer.Option(help="Environment (home) the logs are of.")] = None,
+    manifest: Annotated[
+        Path | None, typer.Option(help="CSV with columns path,robot_id,env_id[,log_id].")
+    ] = None,
+    deblur: Annotated[str, typer.Option(help="none, classical or learned.")] = "none",
+    pose_method: Annotated[
+        str, typer.Option(help="auto, odometry, kiss_icp_lidar, kiss_icp_depth, rgbd_odometry.")
+    ] = "auto",
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Stage parameter, e.g. segment.min_segment_area_px=200 "
+                                   "(stages: segment, map, crops; repeatable)."),
+    ] = None,
+    force: Annotated[
+        str | None, typer.Option(help="Recompute this stage and every later one.")
+    ] = None,
+    max_frames: Annotated[int | None, typer.Option(help="Read at most this many frames.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the learned deblur network.")] = 0,
+) -> None:
+    """Take logs from raw to crops: ingest, poses, deblur, segment, map, crops."""
+    root = _prefect()
+    from flows.run import run_flow
+    from tasks.logs.manifest import resolve_logs
+
+    sets = _parse_sets(set_)
+    summary = run_flow(
+        warehouse=root, logs=resolve_logs(logs, manifest, robot_id, env_id),
+        options={"max_frames": max_frames} if max_frames else {}, pose_method=pose_method,
+        deblur=deblur, segment_params=sets["segment"], map_params=sets["map"],
+        crop_params=sets["crops"], force_from=force, seed=seed,
+    )
+    _print_json(summary)
+
+
 def _later(name: str, needs: str, doc: str) -> None:
     def command(
         args: Annotated[list[str] | None, typer.Argument(help="Arguments.")] = None,
@@ -141,8 +196,6 @@ def _later(name: str, needs: str, doc: str) -> None:
                                              "ignore_unknown_options": True})(command)
 
 
-_later("run", "deblur, segmentation, mapping and crops are not built yet",
-       "Take a log from raw to crops: ingest, poses, deblur, segment, map, crops.")
 _later("import-crops", "training and evaluation are not built yet",
        "Import an external crop dataset (robot/, photos/train/, photos/query/).")
 _later("train", "training is not built yet",

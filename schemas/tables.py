@@ -160,6 +160,11 @@ _SPECS = [
                 _f("voxel_size", pa.float32()),
                 _f("ix", pa.int32()), _f("iy", pa.int32()), _f("iz", pa.int32()),
                 _f("instance_id", pa.int32(), nullable=True),
+                # mean observed surface point of an instance voxel (sharper silhouettes)
+                _f("px", pa.float32(), nullable=True),
+                _f("py", pa.float32(), nullable=True),
+                _f("pz", pa.float32(), nullable=True),
+                _f("hits", pa.int32(), nullable=True),  # depth points seen in an occupied voxel
                 FP,
             ]
         ),

@@ -4,8 +4,14 @@ from __future__ import annotations
 
 from tasks.warehouse.stages import StageSpec
 
-INGEST = StageSpec("ingest", ("tasks/ingest", "tasks/logs", "tasks/transforms", "schemas"),
-                   ("frames", "scans"))
-POSES = StageSpec("poses", ("tasks/poses", "tasks/transforms", "schemas"), ("poses",))
+_COMMON = ("tasks/transforms", "tasks/frame_codec", "schemas")
+INGEST = StageSpec("ingest", ("tasks/ingest", "tasks/logs", *_COMMON), ("frames", "scans"))
+POSES = StageSpec("poses", ("tasks/poses", *_COMMON), ("poses",))
+DEBLUR = StageSpec("deblur", ("tasks/deblur", *_COMMON), ("deblurred",))
+SEGMENT = StageSpec("segment", ("tasks/segment", *_COMMON), ("segments",))
+MAP = StageSpec("map", ("tasks/mapping", *_COMMON), ("voxels", "instances"))
+CROPS = StageSpec("crops", ("tasks/crops", "tasks/mapping", *_COMMON), ("crops",))
 
-STAGES: dict[str, StageSpec] = {s.name: s for s in (INGEST, POSES)}
+STAGES: dict[str, StageSpec] = {s.name: s for s in (INGEST, POSES, DEBLUR, SEGMENT, MAP, CROPS)}
+#: Stage order of `bridgenav run`; forcing one stage forces every later one.
+PIPELINE_ORDER = ("ingest", "poses", "deblur", "segment", "map", "crops")

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from prefect import task
+from prefect.cache_policies import NO_CACHE
 
 from tasks.ingest import IngestOptions, LogMeta, ingest_log
 from tasks.logs.manifest import LogEntry
@@ -15,7 +16,7 @@ from tasks.warehouse.fingerprint import fingerprint_paths
 from tasks.warehouse.stages import StageKey, run_stage
 
 
-@task(name="ingest-log")
+@task(name="ingest-log", cache_policy=NO_CACHE)
 def ingest_task(
     warehouse: Path, entry: LogEntry, options: dict[str, Any], force: bool, progress: bool
 ) -> dict[str, Any]:

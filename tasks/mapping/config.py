@@ -1,0 +1,65 @@
+"""Options of the instance voxel map."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, Field
+
+
+class MapConfig(BaseModel):
+    """Voxel sizes, which depth pixels are fused, and when segments become or join instances."""
+
+    voxel_size: float = Field(default=0.02, gt=0, description="instance voxel edge, metres")
+    occupancy_voxel: float = Field(
+        default=0.05, gt=0, description="occupancy / free-space voxel edge, metres"
+    )
+    depth_max: float = Field(default=4.0, gt=0, description="depth beyond this is ignored, metres")
+    pixel_stride: int = Field(
+        default=3, ge=1, description="fuse every n-th depth pixel in each image direction"
+    )
+    min_segment_px: int = Field(
+        default=600,
+        ge=1,
+        description="full-resolution pixels a segment needs to start a new instance; smaller"
+        " segments can still join existing instances",
+    )
+    min_observations: int = Field(
+        default=3, ge=1, description="frames an instance must be seen in to survive finalize()"
+    )
+    min_voxels: int = Field(
+        default=10, ge=1, description="voxels an instance must hold to survive finalize()"
+    )
+    association_min_overlap: float = Field(
+        default=0.2,
+        gt=0,
+        le=1,
+        description="fraction of a segment's points that must fall in an instance's voxels for"
+        " the one-to-one assignment to pair them",
+    )
+    split_min_overlap: float = Field(
+        default=0.5,
+        gt=0,
+        le=1,
+        description="a segment left unpaired joins the instance holding this fraction of its"
+        " points (an over-segmented object) instead of starting a new one",
+    )
+    merge_overlap: float = Field(
+        default=0.2,
+        gt=0,
+        le=1,
+        description="fraction of a paired segment's points inside a second instance that counts"
+        " as the two instances co-occurring in that frame",
+    )
+    merge_min_frames: int = Field(
+        default=2, ge=1, description="co-occurring frames after which two instances are merged"
+    )
+    floor_z: float | None = Field(
+        default=None,
+        description="floor height in the world frame (z up); None estimates it as the most"
+        " populated occupied height",
+    )
+    robot_height: float = Field(
+        default=1.2, gt=0, description="obstacles up to this height above the floor block a cell"
+    )
+    step_height: float = Field(
+        default=0.08, ge=0, description="occupied voxels lower than this above the floor are floor"
+    )

@@ -1,0 +1,62 @@
+"""Integer voxel indices <-> single int64 keys, so voxel sets can be sorted and searched.
+
+Each axis gets an 18-bit field (indices in [-2**17, 2**17)); three 21-bit fields would need 63
+bits plus sign handling and overflowed int64 in practice. At 2 cm this spans +-2.6 km.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+I32 = NDArray[np.int32]
+I64 = NDArray[np.int64]
+F64 = NDArray[np.float64]
+
+FIELD_BITS = 18
+_OFFSET = 1 << (FIELD_BITS - 1)
+_MASK = (1 << FIELD_BITS) - 1
+
+
+def voxel_indices(points: NDArray[np.floating], voxel_size: float) -> I32:
+    return np.floor(np.asarray(points) / voxel_size).astype(np.int32)
+
+
+def pack(ijk: NDArray[np.integer]) -> I64:
+    shifted = ijk.astype(np.int64) + _OFFSET
+    if shifted.size and (shifted.min() < 0 or shifted.max() > _MASK):
+        raise ValueError(f"voxel index outside the {FIELD_BITS}-bit key range")
+    return (shifted[:, 0] << (2 * FIELD_BITS)) | (shifted[:, 1] << FIELD_BITS) | shifted[:, 2]
+
+
+def unpack(keys: I64) -> I32:
+    out = np.empty((len(keys), 3), dtype=np.int64)
+    out[:, 0] = keys >> (2 * FIELD_BITS)
+    out[:, 1] = (keys >> FIELD_BITS) & _MASK
+    out[:, 2] = keys & _MASK
+    return (out - _OFFSET).astype(np.int32)
+
+
+def voxel_centres(ijk: NDArray[np.integer], voxel_size: float) -> F64:
+    return (ijk.astype(np.float64) + 0.5) * voxel_size
+
+
+def unique_sorted(keys: I64) -> tuple[I64, I64]:
+    """Distinct keys, ascending, with their counts; sort-based, which beats np.unique's hashing
+    at the sizes a frame produces."""
+    if len(keys) == 0:
+        return keys.copy(), np.empty(0, dtype=np.int64)
+    s = np.sort(keys)
+    first = np.empty(len(s), dtype=bool)
+    first[0] = True
+    np.not_equal(s[1:], s[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    return s[starts], np.diff(starts, append=len(s))
+
+
+def lookup(sorted_keys: I64, keys: I64) -> I64:
+    """Position of each key in sorted_keys, or -1 where absent."""
+    if len(sorted_keys) == 0:
+        return np.full(len(keys), -1, dtype=np.int64)
+    pos = np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)
+    return np.where(sorted_keys[pos] == keys, pos, -1).astype(np.int64)

@@ -1,0 +1,134 @@
+"""Per-pixel geometry at working resolution: points, normals, colour and segment boundaries."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from tasks.segment.config import SegmentConfig
+
+Intrinsics = tuple[float, float, float, float]
+F32 = NDArray[np.float32]
+Mask = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class WorkingFrame:
+    """A frame reduced to working resolution; ``valid`` marks pixels with usable depth."""
+
+    lab: F32
+    depth: F32
+    points: F32
+    normals: F32
+    valid: Mask
+    has_normal: Mask
+    scale: int
+
+
+def prepare_frame(
+    rgb: NDArray[np.uint8], depth_m: NDArray[np.float32], intrinsics: Intrinsics,
+    config: SegmentConfig,
+) -> WorkingFrame:
+    if rgb.shape[:2] != depth_m.shape:
+        raise ValueError(f"rgb {rgb.shape[:2]} and depth {depth_m.shape} differ in size")
+    s = config.downscale
+    h, w = depth_m.shape[0] // s, depth_m.shape[1] // s
+    offset = s // 2
+    # Sampling keeps depth values real; averaging would invent depths across object borders.
+    depth = np.ascontiguousarray(depth_m[offset::s, offset::s][:h, :w], dtype=np.float32)
+    valid = (depth >= config.min_depth_m) & (depth <= config.max_depth_m)
+    depth = np.where(valid, depth, np.float32(0))
+    small = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA) if s > 1 else rgb
+    lab = cv2.cvtColor(small, cv2.COLOR_RGB2LAB).astype(np.float32)
+
+    fx, fy, cx, cy = intrinsics
+    u = ((np.arange(w) * s + offset - cx) / fx).astype(np.float32)
+    v = ((np.arange(h) * s + offset - cy) / fy).astype(np.float32)
+    # Normals come from smoothed depth; points keep the raw depth so that pixels next to a depth
+    # edge are not pulled towards the surface across it.
+    points = _back_project(depth, u, v)
+    normals, has_normal = _normals(
+        _back_project(_smooth_depth(depth, valid, config.depth_smoothing_px), u, v), valid
+    )
+    return WorkingFrame(lab, depth, points, normals, valid, has_normal, s)
+
+
+def _back_project(depth: F32, u: F32, v: F32) -> F32:
+    return np.stack([depth * u[None, :], depth * v[:, None], depth], axis=-1).astype(np.float32)
+
+
+def _smooth_depth(depth: F32, valid: Mask, size: int) -> F32:
+    if size <= 1:
+        return depth
+    weight = valid.astype(np.float32)
+    total = cv2.boxFilter(depth, -1, (size, size), normalize=False)
+    count = cv2.boxFilter(weight, -1, (size, size), normalize=False)
+    out = np.divide(total, count, out=np.zeros_like(depth), where=count > 0)
+    return np.where(valid, out, np.float32(0)).astype(np.float32)
+
+
+def _normals(points: F32, valid: Mask) -> tuple[F32, Mask]:
+    """Unit normals facing the camera, from central differences of the point map."""
+    gx = np.zeros_like(points)
+    gy = np.zeros_like(points)
+    gx[:, 1:-1] = points[:, 2:] - points[:, :-2]
+    gy[1:-1] = points[2:] - points[:-2]
+    normals = np.cross(gy, gx)
+    length = np.linalg.norm(normals, axis=-1)
+    kernel = np.ones((3, 3), np.uint8)
+    has_normal = cv2.erode(valid.astype(np.uint8), kernel, borderValue=0).astype(bool)
+    has_normal &= length > 0
+    normals /= np.where(has_normal, length, 1.0)[..., None]
+    normals[~has_normal] = 0
+    return normals.astype(np.float32), has_normal
+
+
+@dataclass(frozen=True)
+class Boundaries:
+    """Pixels whose right or lower neighbour lies across a boundary: depth or normal
+    (``geometric``) and any kind including colour (``any``)."""
+
+    geometric: Mask
+    any: Mask
+
+
+def boundary_mask(frame: WorkingFrame, config: SegmentConfig) -> Boundaries:
+    cos_edge = np.float32(np.cos(np.deg2rad(config.normal_edge_deg)))
+    colour_sq = np.float32(config.colour_edge**2)
+    geometric = np.zeros(frame.depth.shape, dtype=bool)
+    colour_edges = np.zeros(frame.depth.shape, dtype=bool)
+    for axis in (0, 1):
+        a = [slice(None), slice(None)]
+        b = [slice(None), slice(None)]
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        pa, pb = tuple(a), tuple(b)
+        za, zb = frame.depth[pa], frame.depth[pb]
+        jump = np.abs(za - zb) > config.depth_edge_ratio * np.minimum(za, zb)
+        both_normals = frame.has_normal[pa] & frame.has_normal[pb]
+        bend = both_normals & (np.einsum("ijk,ijk->ij", frame.normals[pa], frame.normals[pb])
+                               < cos_edge)
+        dlab = frame.lab[pa] - frame.lab[pb]
+        colour = np.einsum("ijk,ijk->ij", dlab, dlab) > colour_sq
+        geometric[pa] |= jump | bend
+        colour_edges[pa] |= colour
+    return Boundaries(geometric, geometric | colour_edges)
+
+
+def label_extents(labels: NDArray[np.int32], count: int, frame: WorkingFrame) -> F32:
+    """3D bounding-box diagonal of each label 0..count over pixels with depth (0 if none)."""
+    flat = labels.ravel()
+    keep = (flat > 0) & frame.valid.ravel()
+    ids = flat[keep]
+    extents = np.zeros(count + 1, dtype=np.float32)
+    if ids.size == 0:
+        return extents
+    order = np.argsort(ids, kind="stable")
+    ids = ids[order]
+    pts = frame.points.reshape(-1, 3)[keep][order]
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    span = np.maximum.reduceat(pts, starts, axis=0) - np.minimum.reduceat(pts, starts, axis=0)
+    extents[ids[starts]] = np.linalg.norm(span, axis=1)
+    return extents

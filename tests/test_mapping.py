@@ -1,0 +1,301 @@
+"""Instance map on a synthetic table-top scene rendered with open3d ray casting.
+
+Segment ids are permuted in every frame and some segments are dropped or split, so the map has
+to carry identities itself. A board (background, never a segment) hides one object from some
+poses, which is what the depth check in render_instance_mask is for.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from tasks.mapping import InstanceMap, MapConfig, render_instance_mask
+from tasks.mapping.evaluate import match_instances
+from tasks.mapping.voxel_keys import pack, unpack, voxel_indices
+from tasks.o3d import o3d
+
+W, H = 640, 480
+INTRINSICS = (525.0, 525.0, 319.5, 239.5)
+TABLE_TOP = 0.72
+HIDDEN = 6  # object id of the one the board hides
+
+
+@dataclass
+class Scene:
+    raycaster: o3d.t.geometry.RaycastingScene
+    geometry_label: NDArray[np.int32]  # geometry id -> object id (0 background)
+    object_points: dict[int, NDArray[np.float64]]
+
+
+def _box(
+    size: tuple[float, float, float], centre: tuple[float, float, float]
+) -> o3d.geometry.TriangleMesh:
+    mesh = o3d.geometry.TriangleMesh.create_box(*size)
+    mesh.translate(np.asarray(centre) - np.asarray(size) / 2)
+    return mesh
+
+
+def _cylinder(radius: float, height: float, x: float, y: float) -> o3d.geometry.TriangleMesh:
+    mesh = o3d.geometry.TriangleMesh.create_cylinder(radius, height, resolution=32)
+    mesh.translate((x, y, TABLE_TOP + height / 2))
+    return mesh
+
+
+def _on_table(size: tuple[float, float, float], x: float, y: float) -> o3d.geometry.TriangleMesh:
+    return _box(size, (x, y, TABLE_TOP + size[2] / 2))
+
+
+def build_scene() -> Scene:
+    background = [
+        _box((4.0, 4.0, 0.02), (0.0, 0.0, -0.01)),  # floor
+        _box((1.2, 0.8, 0.04), (0.0, 0.0, TABLE_TOP - 0.02)),  # table top
+        _box((0.3, 0.02, 0.35), (0.38, -0.14, TABLE_TOP + 0.175)),  # board in front of object 6
+    ]
+    objects = {
+        1: _on_table((0.12, 0.08, 0.16), -0.35, 0.15),
+        2: _cylinder(0.04, 0.12, -0.1, 0.2),
+        3: _on_table((0.06, 0.06, 0.22), 0.15, 0.18),
+        4: _cylinder(0.05, 0.09, -0.25, -0.2),
+        5: _on_table((0.16, 0.1, 0.05), 0.0, -0.1),
+        HIDDEN: _on_table((0.07, 0.07, 0.1), 0.38, -0.05),
+    }
+    raycaster = o3d.t.geometry.RaycastingScene()
+    labels = []
+    for mesh in background:
+        raycaster.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+        labels.append(0)
+    points = {}
+    for obj, mesh in objects.items():
+        raycaster.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+        labels.append(obj)
+        pts = sample_surface(mesh, 20000, np.random.default_rng(obj))
+        points[obj] = pts[pts[:, 2] > TABLE_TOP + 0.003]  # the resting face is never seen
+    return Scene(raycaster, np.asarray(labels, dtype=np.int32), points)
+
+
+def sample_surface(
+    mesh: o3d.geometry.TriangleMesh, n: int, rng: np.random.Generator
+) -> NDArray[np.float64]:
+    corners = np.asarray(mesh.vertices)[np.asarray(mesh.triangles)]
+    area = np.linalg.norm(
+        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+    )
+    tri = rng.choice(len(corners), size=n, p=area / area.sum())
+    a, b = rng.random((2, n, 1))
+    flip = (a + b) > 1
+    a, b = np.where(flip, 1 - a, a), np.where(flip, 1 - b, b)
+    c = corners[tri]
+    return np.asarray(c[:, 0] + a * (c[:, 1] - c[:, 0]) + b * (c[:, 2] - c[:, 0]), dtype=np.float64)
+
+
+def look_at(eye: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[np.float64]:
+    """camera_to_world for an optical frame (x right, y down, z forward) in a z-up world."""
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, (0.0, 0.0, 1.0))
+    x /= np.linalg.norm(x)
+    t = np.eye(4)
+    t[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    t[:3, 3] = eye
+    return t
+
+
+def orbit_pose(angle: float, radius: float = 1.4, height: float = 1.35) -> NDArray[np.float64]:
+    eye = np.array([radius * np.cos(angle), radius * np.sin(angle), height])
+    return look_at(eye, np.array([0.0, 0.0, TABLE_TOP]))
+
+
+def render_gt(
+    scene: Scene, pose: NDArray[np.float64]
+) -> tuple[NDArray[np.int32], NDArray[np.float32]]:
+    fx, fy, cx, cy = INTRINSICS
+    uu, vv = np.meshgrid(np.arange(W), np.arange(H))
+    dirs = np.stack([(uu - cx) / fx, (vv - cy) / fy, np.ones((H, W))], -1) @ pose[:3, :3].T
+    rays = np.concatenate([np.broadcast_to(pose[:3, 3], dirs.shape), dirs], -1).astype(np.float32)
+    hit = scene.raycaster.cast_rays(o3d.core.Tensor.from_numpy(rays))
+    depth = hit["t_hit"].numpy()
+    found = np.isfinite(depth)
+    geometry = np.where(found, hit["geometry_ids"].numpy(), 0).astype(np.int64)
+    labels = np.where(found, scene.geometry_label[geometry], 0).astype(np.int32)
+    return labels, np.where(found, depth, 0.0).astype(np.float32)
+
+
+def corrupt(labels: NDArray[np.int32], rng: np.random.Generator) -> NDArray[np.int32]:
+    """Random segment ids per frame; some objects dropped, some split in two down the middle."""
+    out = np.zeros_like(labels)
+    ids = [int(i) for i in np.unique(labels) if i > 0]
+    fresh = iter(rng.permutation(np.arange(1, 2 * len(ids) + 1)).tolist())
+    for obj in ids:
+        if rng.random() < 0.15:
+            continue
+        region = labels == obj
+        out[region] = next(fresh)
+        if rng.random() < 0.2:
+            cols = np.nonzero(region)[1]
+            out[region & (np.arange(labels.shape[1]) > np.median(cols))[None, :]] = next(fresh)
+    return out
+
+
+N_FRAMES = 30
+Frame = tuple[NDArray[np.int32], NDArray[np.float32], NDArray[np.float64]]
+
+
+@pytest.fixture(scope="module")
+def scene() -> Scene:
+    return build_scene()
+
+
+@pytest.fixture(scope="module")
+def frames(scene: Scene) -> list[Frame]:
+    out = []
+    for k in range(N_FRAMES):
+        pose = orbit_pose(2 * np.pi * k / N_FRAMES)
+        labels, depth = render_gt(scene, pose)
+        out.append((labels, depth, pose))
+    return out
+
+
+def build_map(frames: list[Frame], seed: int = 0) -> tuple[InstanceMap, list[dict[int, int]]]:
+    rng = np.random.default_rng(seed)
+    m = InstanceMap(MapConfig())
+    returned = []
+    for labels, depth, pose in frames:
+        segments = corrupt(labels, rng)
+        returned.append(m.integrate(segments, depth, INTRINSICS, pose))
+    m.finalize()
+    return m, returned
+
+
+@pytest.fixture(scope="module")
+def built(frames: list[Frame]) -> InstanceMap:
+    return build_map(frames)[0]
+
+
+def gt_voxels(scene: Scene, voxel_size: float) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    ijk = [voxel_indices(p, voxel_size) for p in scene.object_points.values()]
+    ids = [
+        np.full(len(v), obj, dtype=np.int32)
+        for obj, v in zip(scene.object_points, ijk, strict=True)
+    ]
+    return np.concatenate(ijk), np.concatenate(ids)
+
+
+def test_map_recovers_one_instance_per_object(scene: Scene, built: InstanceMap) -> None:
+    ijk, ids = built.instance_voxels()
+    gt_ijk, gt_ids = gt_voxels(scene, built.config.voxel_size)
+    result = match_instances(ijk, ids, gt_ijk, gt_ids, built.config.voxel_size)
+    print(result)
+    assert result["precision"] == 1.0
+    assert result["recall"] == 1.0
+    assert result["mean_iou"] >= 0.6
+    assert sorted(s.instance_id for s in built.instances()) == list(
+        range(1, len(scene.object_points) + 1)
+    )
+
+
+def gt_to_instance(scene: Scene, built: InstanceMap) -> dict[int, int]:
+    ijk, ids = built.instance_voxels()
+    gt_ijk, gt_ids = gt_voxels(scene, built.config.voxel_size)
+    matches = match_instances(ijk, ids, gt_ijk, gt_ids, built.config.voxel_size)["matches"]
+    return {g: m for m, g, _ in matches}
+
+
+def test_segment_ids_map_to_one_instance_per_object(frames: list[Frame]) -> None:
+    rng = np.random.default_rng(1)
+    m = InstanceMap(MapConfig())
+    seen: dict[int, set[int]] = {}
+    for k, (labels, depth, pose) in enumerate(frames):
+        segments = corrupt(labels, rng)
+        for seg, inst in m.integrate(segments, depth, INTRINSICS, pose).items():
+            obj = int(np.bincount(labels[segments == seg]).argmax())
+            if k >= 3:
+                seen.setdefault(obj, set()).add(inst)
+    assert all(len(ids) == 1 for ids in seen.values()), seen
+    assert len({next(iter(ids)) for ids in seen.values()}) == len(seen)
+
+
+def test_rendered_mask_matches_ground_truth(scene: Scene, built: InstanceMap) -> None:
+    """IoU >= 0.8 for objects of 2000+ visible px; smaller ones (30 x 30 to 45 x 45 px, where a
+    quarter-voxel silhouette error is 2 px a side) >= 0.7."""
+    lookup = gt_to_instance(scene, built)
+    for angle in (0.3, 2.0, 4.4):  # between the fused poses
+        pose = orbit_pose(angle)
+        labels, depth = render_gt(scene, pose)
+        mask = render_instance_mask(built, INTRINSICS, W, H, pose, depth)
+        for obj, inst in lookup.items():
+            gt, got = labels == obj, mask == inst
+            if gt.sum() < 300:
+                continue
+            iou = (gt & got).sum() / (gt | got).sum()
+            assert iou >= (0.8 if gt.sum() >= 2000 else 0.7), (angle, obj, iou)
+
+
+def test_object_behind_unmapped_board_does_not_leak(scene: Scene, built: InstanceMap) -> None:
+    hidden = gt_to_instance(scene, built)[HIDDEN]
+    pose = look_at(np.array([0.38, -1.2, 0.95]), np.array([0.38, 0.0, TABLE_TOP + 0.05]))
+    labels, depth = render_gt(scene, pose)
+    assert (labels == HIDDEN).sum() == 0
+    leaked = render_instance_mask(built, INTRINSICS, W, H, pose, None)
+    assert (leaked == hidden).sum() > 300
+    masked = render_instance_mask(built, INTRINSICS, W, H, pose, depth)
+    assert (masked == hidden).sum() == 0
+
+
+def test_same_inputs_give_same_map(frames: list[Frame], built: InstanceMap) -> None:
+    again, _ = build_map(frames)
+    for a, b in zip(built.instance_voxels(), again.instance_voxels(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert built.instances() == again.instances()
+
+
+def test_summaries_describe_the_voxels(built: InstanceMap) -> None:
+    ijk, ids = built.instance_voxels()
+    for s in built.instances():
+        centres = (ijk[ids == s.instance_id] + 0.5) * built.config.voxel_size
+        assert s.voxel_count == len(centres)
+        np.testing.assert_allclose(s.centroid, centres.mean(axis=0), atol=1e-9)
+        assert np.all(np.asarray(s.bbox_min) <= centres.min(axis=0))
+        assert np.all(np.asarray(s.bbox_max) >= centres.max(axis=0))
+        assert s.n_observations >= built.config.min_observations
+        assert s.class_name is None
+
+
+def test_arrays_round_trip(built: InstanceMap) -> None:
+    loaded = InstanceMap.from_arrays(built.to_arrays(), built.config)
+    for got, want in zip(loaded.instance_voxels(), built.instance_voxels(), strict=True):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(loaded.instance_points(), built.instance_points(), atol=1e-6)
+    assert loaded.instances() == built.instances()
+    occ_got, state_got = loaded.occupancy_voxels()
+    occ_want, state_want = built.occupancy_voxels()
+    np.testing.assert_array_equal(occ_got, occ_want)
+    np.testing.assert_array_equal(state_got, state_want)
+    with pytest.raises(ValueError, match="voxel_size"):
+        InstanceMap.from_arrays(built.to_arrays(), MapConfig(voxel_size=0.03))
+
+
+def test_free_floor_point_near_each_instance(built: InstanceMap) -> None:
+    ijk, state = built.occupancy_voxels()
+    assert set(np.unique(state).tolist()) == {1, 2}
+    occupied = {tuple(v) for v in ijk[state == 1].tolist()}
+    assert not any(tuple(v) in occupied for v in ijk[state == 2].tolist())
+    assert abs(built.floor_z()) <= built.config.occupancy_voxel
+    grid = built.floor_grid()
+    for s in built.instances():
+        goal = grid.free_point_near((s.centroid[0], s.centroid[1]), max_dist=1.0)
+        assert goal is not None
+        assert np.hypot(goal[0] - s.centroid[0], goal[1] - s.centroid[1]) <= 1.0
+        # not under the table (0.6 x 0.4 half extents) and on the floor
+        assert abs(goal[0]) > 0.6 or abs(goal[1]) > 0.4
+        assert goal[2] == pytest.approx(built.floor_z())
+
+
+def test_voxel_keys_round_trip() -> None:
+    ijk = np.array([[0, 0, 0], [-1, 2, -3], [131071, -131072, 5]], dtype=np.int32)
+    np.testing.assert_array_equal(unpack(pack(ijk)), ijk)
+    with pytest.raises(ValueError):
+        pack(np.array([[131072, 0, 0]], dtype=np.int32))

@@ -1,0 +1,229 @@
+"""Segmentation: synthetic tabletop, real 7-Scenes frames, FastSAM adapter, label PNGs."""
+
+from __future__ import annotations
+
+import sys
+import types
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from tasks.segment import SegmentConfig, Segmenter, labels_to_png, png_to_labels, segment_frame
+from tasks.segment.fastsam import masks_to_labels
+from tests.conftest import require_data
+
+INTRINSICS = (585.0, 585.0, 320.0, 240.0)
+SHAPE = (480, 640)
+
+
+@dataclass(frozen=True)
+class Tabletop:
+    rgb: NDArray[np.uint8]
+    depth: NDArray[np.float32]
+    objects: NDArray[np.int32]  # 0 = plane or background, k = k-th object's visible pixels
+    object_count: int
+    camera_to_world: NDArray[np.float64]
+
+
+def _look_at(eye: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[np.float64]:
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([right, np.cross(forward, right), forward], axis=1)
+    pose[:3, 3] = eye
+    return pose
+
+
+@pytest.fixture(scope="module")
+def tabletop() -> Tabletop:
+    """A 2 m table top (z = 0) with boxes, cylinders and a flat book, seen from 0.8 m above."""
+    from tasks.o3d import o3d
+
+    legacy = o3d.geometry.TriangleMesh
+    table = legacy.create_box(2.0, 2.0, 0.05).translate((-1.0, -0.6, -0.05))
+    objects = [
+        (legacy.create_box(0.2, 0.15, 0.25).translate((-0.05, 0.35, 0.0)), (200, 40, 40)),
+        (legacy.create_cylinder(0.05, 0.12).translate((-0.35, 0.2, 0.06)), (40, 60, 200)),
+        (legacy.create_box(0.08, 0.08, 0.3).translate((0.3, 0.15, 0.0)), (230, 230, 230)),
+        (legacy.create_cylinder(0.04, 0.1).translate((0.15, -0.05, 0.05)), (30, 30, 30)),
+        (legacy.create_box(0.22, 0.28, 0.015).translate((-0.3, -0.2, 0.0)), (120, 30, 140)),
+    ]
+    scene = o3d.t.geometry.RaycastingScene()
+    colours = [np.array((170, 120, 70))]
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(table))
+    for mesh, colour in objects:
+        scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+        colours.append(np.array(colour))
+
+    pose = _look_at(np.array([0.0, -0.9, 0.8]), np.array([0.0, 0.15, 0.0]))
+    fx, fy, cx, cy = INTRINSICS
+    v, u = np.mgrid[0 : SHAPE[0], 0 : SHAPE[1]].astype(np.float64)
+    rays_cam = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], axis=-1)
+    rays = np.concatenate(
+        [np.broadcast_to(pose[:3, 3], rays_cam.shape), rays_cam @ pose[:3, :3].T], axis=-1
+    )
+    hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))
+    depth = hit["t_hit"].numpy()  # z-depth: the camera-frame rays have unit z
+    ids = hit["geometry_ids"].numpy().astype(np.int64)
+    missed = ~np.isfinite(depth)
+    ids[missed] = 0
+    depth = np.where(missed, 0.0, depth).astype(np.float32)
+    rng = np.random.default_rng(0)
+    depth += np.where(missed, 0, rng.normal(0, 0.001, depth.shape)).astype(np.float32)
+    palette = np.stack(colours)
+    rgb = np.clip(palette[ids] + rng.normal(0, 4, (*SHAPE, 3)), 0, 255).astype(np.uint8)
+    object_ids = np.where(missed, 0, ids).astype(np.int32)
+    return Tabletop(rgb, depth, object_ids, len(objects), pose)
+
+
+@pytest.mark.parametrize("use_pose", [True, False], ids=["gravity-from-pose", "gravity-from-depth"])
+def test_tabletop_objects_become_one_segment_each(tabletop: Tabletop, use_pose: bool) -> None:
+    pose = tabletop.camera_to_world if use_pose else None
+    labels = segment_frame(tabletop.rgb, tabletop.depth, INTRINSICS, SegmentConfig(), pose)
+
+    assert labels.dtype == np.int32 and labels.shape == SHAPE
+    assert labels.max() == tabletop.object_count
+    matched = set()
+    for obj in range(1, tabletop.object_count + 1):
+        truth = tabletop.objects == obj
+        segment = int(np.bincount(labels[truth]).argmax())
+        assert segment > 0, f"object {obj} was left unlabelled"
+        predicted = labels == segment
+        iou = (truth & predicted).sum() / (truth | predicted).sum()
+        assert iou >= 0.8, f"object {obj}: IoU {iou:.2f}"
+        matched.add(segment)
+    assert len(matched) == tabletop.object_count
+    plane = tabletop.objects == 0
+    assert (labels[plane] == 0).mean() > 0.98
+
+
+def _sevenscenes_frame(index: int) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+    root = require_data("sevenscenes-redkitchen")
+    bgr = cv2.imread(str(root / f"frame-{index:06d}.color.jpg"))
+    depth = cv2.imread(str(root / f"frame-{index:06d}.depth.png"), cv2.IMREAD_UNCHANGED)
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), depth.astype(np.float32) / 1000.0
+
+
+@pytest.mark.parametrize("index", [0, 300, 500])
+def test_sevenscenes_segment_count_is_sane(index: int) -> None:
+    rgb, depth = _sevenscenes_frame(index)
+    labels = Segmenter(SegmentConfig(world_z_up=False))(rgb, depth, INTRINSICS)
+    assert 3 <= labels.max() <= 60
+    assert (labels > 0).mean() < 0.5
+
+
+def test_sevenscenes_mug_and_magazine_are_separate() -> None:
+    rgb, depth = _sevenscenes_frame(300)
+    labels = Segmenter(SegmentConfig(world_z_up=False))(rgb, depth, INTRINSICS)
+    mug, magazine, table = labels[235, 75], labels[360, 260], labels[420, 420]
+    assert mug > 0 and magazine > 0 and mug != magazine
+    assert table == 0
+
+
+def _disc(centre: tuple[int, int], radius: int, shape: tuple[int, int] = SHAPE) -> NDArray[Any]:
+    mask = np.zeros(shape, np.float32)
+    cv2.circle(mask, centre, radius, 1.0, -1)
+    return mask
+
+
+def test_fastsam_adapter_filters_and_resolves_overlaps() -> None:
+    structure = np.zeros(SHAPE, dtype=bool)
+    structure[400:] = True  # floor
+    big = np.zeros(SHAPE, np.float32)
+    big[100:300, 100:400] = 0.9
+    masks = np.stack([
+        _disc((500, 100), 40),  # a separate object
+        big,  # a book ...
+        _disc((250, 200), 30),  # ... with a mug standing on it
+        np.ones(SHAPE, np.float32),  # the whole image
+        _disc((50, 50), 3),  # speck
+        _disc((320, 440), 60),  # mostly floor
+        _disc((600, 300), 30),  # low confidence
+    ])
+    confidences = np.array([0.9, 0.8, 0.7, 0.95, 0.9, 0.9, 0.1], np.float32)
+
+    labels = masks_to_labels(masks, confidences, structure, SegmentConfig())
+
+    assert labels.max() == 3
+    book, mug, other = labels[120, 120], labels[200, 250], labels[100, 500]
+    assert len({book, mug, other}) == 3 and 0 not in {book, mug, other}
+    assert labels[440, 320] == 0 and labels[50, 50] == 0 and labels[300, 600] == 0
+
+
+def test_fastsam_adapter_resizes_low_resolution_masks() -> None:
+    masks = _disc((100, 60), 30, (240, 320))[None]
+    labels = masks_to_labels(masks, np.array([0.9], np.float32), np.zeros(SHAPE, bool),
+                             SegmentConfig())
+    assert labels[120, 200] == 1 and labels[0, 0] == 0
+
+
+class _FakeTensor:
+    def __init__(self, array: NDArray[Any]) -> None:
+        self._array = array
+
+    def cpu(self) -> _FakeTensor:
+        return self
+
+    def numpy(self) -> NDArray[Any]:
+        return self._array
+
+
+def test_segmenter_runs_fastsam_through_ultralytics_api(
+    tabletop: Tabletop, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    weights = tmp_path / "FastSAM-s.pt"
+    weights.write_bytes(b"")
+    masks = np.stack([(tabletop.objects == k).astype(np.float32) for k in (1, 2)] +
+                     [(tabletop.objects == 0).astype(np.float32)])
+    result = types.SimpleNamespace(
+        masks=types.SimpleNamespace(data=_FakeTensor(masks)),
+        boxes=types.SimpleNamespace(conf=_FakeTensor(np.array([0.9, 0.8, 0.9], np.float32))),
+    )
+
+    class FakeFastSAM:
+        def __init__(self, path: str) -> None:
+            assert path == str(weights)
+
+        def __call__(self, image: NDArray[np.uint8], **kwargs: Any) -> list[Any]:
+            assert image.shape == (*SHAPE, 3) and kwargs["retina_masks"]
+            return [result]
+
+    monkeypatch.setitem(sys.modules, "ultralytics", types.SimpleNamespace(FastSAM=FakeFastSAM))
+    config = SegmentConfig(method="fastsam", fastsam_weights=weights)
+    labels = Segmenter(config)(tabletop.rgb, tabletop.depth, INTRINSICS, tabletop.camera_to_world)
+
+    assert labels.max() == 2  # the table mask lies on the support plane and is dropped
+    assert labels[tabletop.objects == 1].min() > 0 and labels[tabletop.objects == 2].min() > 0
+
+
+def test_fastsam_without_ultralytics_names_the_package(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    weights = tmp_path / "FastSAM-s.pt"
+    weights.write_bytes(b"")
+    monkeypatch.setitem(sys.modules, "ultralytics", None)
+    with pytest.raises(ModuleNotFoundError, match="ultralytics"):
+        Segmenter(SegmentConfig(method="fastsam", fastsam_weights=weights))
+
+
+def test_fastsam_weights_missing_or_unset(tmp_path: Path) -> None:
+    missing = tmp_path / "absent.pt"
+    with pytest.raises(FileNotFoundError, match=r"absent\.pt"):
+        Segmenter(SegmentConfig(method="fastsam", fastsam_weights=missing))
+    with pytest.raises(ValueError, match="fastsam_weights"):
+        Segmenter(SegmentConfig(method="fastsam"))
+
+
+def test_label_png_round_trip() -> None:
+    labels = np.random.default_rng(0).integers(0, 70000, (48, 64)).astype(np.int32) % 65536
+    restored = png_to_labels(labels_to_png(labels))
+    assert restored.dtype == np.int32
+    np.testing.assert_array_equal(restored, labels)
+    with pytest.raises(ValueError):
+        labels_to_png(np.full((2, 2), 70000, np.int32))
