@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from prefect import task
+from prefect.cache_policies import NO_CACHE
 
 from tasks.logs.manifest import LogEntry
 from tasks.poses import PoseConfig, estimate_poses
@@ -15,7 +16,7 @@ from tasks.warehouse.stages import StageKey, run_stage
 from tasks.warehouse.store import read_partition
 
 
-@task(name="estimate-poses")
+@task(name="estimate-poses", cache_policy=NO_CACHE)
 def poses_task(
     warehouse: Path, entry: LogEntry, frames_fp: str, method: str, force: bool, progress: bool
 ) -> dict[str, Any]:

@@ -1,0 +1,117 @@
+"""The poses stage: pick an estimator, run it, and write the poses table."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow as pa
+from numpy.typing import NDArray
+
+import schemas
+from tasks.poses.config import PoseConfig, PoseError, PoseMethod
+from tasks.poses.frames_io import log_name, sorted_frames
+from tasks.poses.kiss_icp_depth import track_depth_kiss
+from tasks.poses.kiss_icp_lidar import track_lidar
+from tasks.poses.odometry import odometry_gap_problem, odometry_poses
+from tasks.poses.rgbd_odometry import track_rgbd
+from tasks.transforms import ate_rmse, matrix_to_pose7, pose7_to_matrix
+
+F64 = NDArray[np.float64]
+POSE_COLUMNS = ("x", "y", "z", "qx", "qy", "qz", "qw")
+
+
+@dataclass
+class PoseReport:
+    """What ``estimate_poses`` did. ``n_failed_steps`` counts estimator steps that fell back to
+    the constant-velocity prediction (for 'odometry': frames whose pose was interpolated)."""
+
+    method: str
+    n_frames: int
+    wall_s: float
+    frames_per_s: float
+    n_failed_steps: int
+    ate_m: float | None = None
+
+
+def resolve_method(frames: pa.Table, scans: pa.Table, config: PoseConfig) -> PoseMethod:
+    if config.method != "auto":
+        return config.method
+    if odometry_gap_problem(frames, config.odom_max_gap_s) is None:
+        return "odometry"
+    if scans.num_rows:
+        return "kiss_icp_lidar"
+    return "rgbd_odometry"
+
+
+def anchor_to_odometry(frames: pa.Table, first_t_cam: F64) -> F64:
+    """Place an estimated trajectory in the odom frame through the first frame that has an
+    odom_pose; without one, the first camera pose is the world origin."""
+    for i, p in enumerate(frames.column("odom_pose").to_pylist()):
+        if p is not None:
+            return pose7_to_matrix(p) @ np.linalg.inv(first_t_cam[i]) @ first_t_cam
+    return first_t_cam
+
+
+def _estimate(
+    frames: pa.Table, scans: pa.Table, method: PoseMethod, config: PoseConfig, progress: bool
+) -> tuple[F64, list[str], int]:
+    if method == "odometry":
+        return odometry_poses(frames, config.odom_max_gap_s)
+    if method == "kiss_icp_lidar":
+        if not scans.num_rows:
+            raise PoseError(f"log {log_name(frames)}: method 'kiss_icp_lidar' but no LiDAR scans")
+        poses, failed = track_lidar(frames, scans, config, progress)
+    elif method == "kiss_icp_depth":
+        poses, failed = track_depth_kiss(frames, config, progress)
+    else:
+        poses, failed = track_rgbd(frames, config, progress)
+    return anchor_to_odometry(frames, poses), [method] * frames.num_rows, failed
+
+
+def estimate_poses(
+    frames: pa.Table, scans: pa.Table, config: PoseConfig, fingerprint: str,
+    progress: bool = False,
+) -> tuple[pa.Table, PoseReport]:
+    """Camera pose in the world frame for every frame of one log (a valid ``poses`` table).
+
+    'auto' takes the log's own poses when they cover every frame (interior gaps up to
+    ``odom_max_gap_s`` interpolated), else KISS-ICP on the scans, else RGB-D odometry.
+    """
+    if frames.num_rows == 0:
+        raise PoseError("estimate_poses: the frames table is empty")
+    start = time.perf_counter()
+    frames = sorted_frames(frames)
+    method = resolve_method(frames, scans, config)
+    poses, sources, failed = _estimate(frames, scans, method, config, progress)
+    table = poses_table(frames, poses, sources, fingerprint)
+    wall = time.perf_counter() - start
+    report = PoseReport(method, frames.num_rows, round(wall, 3),
+                        round(frames.num_rows / wall, 2) if wall > 0 else float("inf"), failed)
+    return table, report
+
+
+def poses_table(frames: pa.Table, poses: F64, sources: list[str], fingerprint: str) -> pa.Table:
+    pose7 = np.array([matrix_to_pose7(t) for t in poses], dtype=np.float64).reshape(-1, 7)
+    columns: dict[str, pa.Array | pa.ChunkedArray] = {
+        name: frames.column(name) for name in ("robot_id", "env_id", "log_id", "frame_idx",
+                                               "stamp_ns")
+    }
+    for k, name in enumerate(POSE_COLUMNS):
+        columns[name] = pa.array(pose7[:, k], type=pa.float64())
+    columns["source"] = pa.array(sources, type=pa.string())
+    columns["fingerprint"] = pa.array([fingerprint] * len(sources), type=pa.string())
+    return schemas.validate("poses", pa.table(columns))
+
+
+def trajectory_matrices(poses: pa.Table) -> F64:
+    """Nx4x4 camera-to-world matrices of a poses table, in frame order."""
+    ordered = poses.sort_by([("frame_idx", "ascending")])
+    cols = np.stack([ordered.column(c).to_numpy() for c in POSE_COLUMNS], axis=1)
+    return np.stack([pose7_to_matrix(row) for row in cols]) if len(cols) else np.zeros((0, 4, 4))
+
+
+def evaluate_ate(poses: pa.Table, reference: F64) -> float:
+    """RMSE (m) of camera positions after SE(3) alignment to ``reference`` (Nx4x4, frame order)."""
+    return ate_rmse(trajectory_matrices(poses), np.asarray(reference, dtype=np.float64))
