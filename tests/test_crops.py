@@ -69,3 +69,17 @@ def test_select_best_prefers_visible_and_sharp_crops() -> None:
     assert best[2][0] is crops[0][0]
     assert crop_score(1000, 600.0) == crop_score(1000, 6000.0) > crop_score(1000, 100.0)
     assert crop_score(2000, 600.0) > crop_score(1000, 600.0)
+
+
+def test_boxes_from_a_block_mask_equal_those_of_the_full_mask() -> None:
+    from tasks.crops.boxes import boxes_from_block_mask
+
+    rng = np.random.default_rng(3)
+    small = np.zeros((240, 320), np.int32)
+    for k in range(1, 12):
+        y, x = int(rng.integers(0, 220)), int(rng.integers(0, 300))
+        small[y : y + int(rng.integers(3, 60)), x : x + int(rng.integers(3, 60))] = k
+    full = np.repeat(np.repeat(small, 2, axis=0), 2, axis=1)
+    expected = boxes_from_mask(full, 15, 1000)
+    assert expected, "the random scene should produce some boxes"
+    assert boxes_from_block_mask(small, 2, 640, 480, 15, 1000) == expected

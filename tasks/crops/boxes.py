@@ -46,6 +46,23 @@ def boxes_from_mask(
     return boxes
 
 
+def boxes_from_block_mask(
+    small: NDArray[np.integer], block: int, width: int, height: int,
+    min_side: int = 15, min_area: int = 1000,
+) -> list[CropBox]:
+    """Boxes of a full-size mask that repeats each value of ``small`` over a block x block
+    square (a ray-cast at reduced resolution), computed on the small grid."""
+    boxes = []
+    for b in boxes_from_mask(small, 1, 1):
+        x0, y0 = b.x0 * block, b.y0 * block
+        x1, y1 = min(b.x1 * block, width), min(b.y1 * block, height)
+        w, h = x1 - x0, y1 - y0
+        if w < min_side or h < min_side or w * h < min_area:
+            continue
+        boxes.append(CropBox(b.instance_id, x0, y0, x1, y1, b.visible_px * block * block))
+    return boxes
+
+
 def square_bounds(box: CropBox) -> tuple[int, int, int]:
     """(x0, y0, side) of the square on the box's longer side, centred on the box."""
     w, h = box.x1 - box.x0, box.y1 - box.y0

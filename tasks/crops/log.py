@@ -11,7 +11,7 @@ import pyarrow as pa
 from pydantic import BaseModel, Field
 from tqdm import tqdm
 
-from tasks.crops.boxes import CropBox, boxes_from_mask, encode_jpeg, square_crop
+from tasks.crops.boxes import CropBox, boxes_from_block_mask, encode_jpeg, square_crop
 from tasks.crops.select import crop_score
 from tasks.frame_codec import Frame, iter_frames
 from tasks.mapping.instance_map import InstanceMap
@@ -43,14 +43,19 @@ def _cut_frame(m: InstanceMap, frame: Frame, cfg: CropConfig) -> list[_Cut]:
     if frame.camera_to_world is None:
         return []
     h, w = frame.depth_m.shape
-    mask = renderer_for(m).render(frame.intrinsics, w, h, frame.camera_to_world, frame.depth_m,
-                                  cfg.depth_tolerance_m, cfg.render_downsample)
+    f = cfg.render_downsample
+    small = renderer_for(m).render(frame.intrinsics, w, h, frame.camera_to_world, frame.depth_m,
+                                   cfg.depth_tolerance_m, f, upsample=False)
+    boxes = boxes_from_block_mask(small, f, w, h, cfg.min_side_px, cfg.min_area_px)
+    if not boxes:
+        return []
+    # One Laplacian per frame; a crop's blur score is its variance inside the box.
+    lap = cv2.Laplacian(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY), cv2.CV_32F)
     out = []
-    for box in boxes_from_mask(mask, cfg.min_side_px, cfg.min_area_px):
-        crop = square_crop(frame.rgb, box)
-        gray = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)
-        blur = float(cv2.Laplacian(gray, cv2.CV_32F).var())
-        out.append(_Cut(frame, box, blur, encode_jpeg(crop, cfg.jpeg_quality)))
+    for box in boxes:
+        blur = float(lap[box.y0:box.y1, box.x0:box.x1].var())
+        jpeg = encode_jpeg(square_crop(frame.rgb, box), cfg.jpeg_quality)
+        out.append(_Cut(frame, box, blur, jpeg))
     return out
 
 

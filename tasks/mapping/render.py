@@ -70,10 +70,14 @@ class InstanceRenderer:
         depth_m: NDArray[np.floating] | None = None,
         depth_tolerance_m: float = 0.05,
         downsample: int = 2,
+        upsample: bool = True,
     ) -> I32:
-        if self._empty:
-            return np.zeros((height, width), dtype=np.int32)
+        """Instance ids per pixel; with ``upsample=False`` the 1/downsample grid of ray samples
+        (sample (i, j) covers pixels [i*f, (i+1)*f) x [j*f, (j+1)*f))."""
         f = downsample
+        if self._empty:
+            shape = (height, width) if upsample else (-(-height // f), -(-width // f))
+            return np.zeros(shape, dtype=np.int32)
         u, v, dirs = self._ray_grid(intrinsics, width, height, f)
         t = np.asarray(camera_to_world, dtype=np.float32)
         rays = np.empty((len(v), len(u), 6), dtype=np.float32)
@@ -90,6 +94,8 @@ class InstanceRenderer:
             t_again, ids_again = self._cast(again)
             t_hit[retry], small[retry] = t_again + start, ids_again
             small[valid & (np.abs(t_hit - measured) > depth_tolerance_m)] = 0
+        if not upsample:
+            return small
         full = np.broadcast_to(small[:, None, :, None], (len(v), f, len(u), f))
         return np.ascontiguousarray(full.reshape(len(v) * f, len(u) * f)[:height, :width])
 

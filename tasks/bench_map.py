@@ -1,0 +1,81 @@
+"""`bridgenav bench map`: pipeline speed on 7-Scenes per deblur option, map quality on the world.
+
+The speed benchmark runs the real stage functions (the bodies of the Prefect tasks, with their
+Parquet writes and cache bookkeeping) in one process on a temporary warehouse, so it measures
+the pipeline and not Prefect's start-up.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from tasks.crops.task import crops_task
+from tasks.deblur.task import deblur_task, train_deblur_task
+from tasks.ingest.task import ingest_task
+from tasks.logs.fixtures import sevenscenes_to_log
+from tasks.logs.manifest import LogEntry
+from tasks.mapping.task import map_task
+from tasks.poses.task import poses_task
+from tasks.segment.task import segment_task
+
+
+def _timed(fn: Any, *args: Any) -> tuple[Any, float]:
+    t0 = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - t0
+
+
+def run_pipeline_timed(warehouse: Path, entry: LogEntry, deblur: str, seed: int = 0
+                       ) -> dict[str, Any]:
+    """Every stage of `bridgenav run` on one log, with each stage's wall time."""
+    times: dict[str, float] = {}
+    ing, times["ingest"] = _timed(ingest_task.fn, warehouse, entry, {}, False, False)
+    pos, times["poses"] = _timed(poses_task.fn, warehouse, entry, ing["fingerprint"], "auto",
+                                 False, False)
+    base = {"frames": ing["fingerprint"], "poses": pos["fingerprint"]}
+    model = None
+    if deblur == "learned":
+        model, times["train_deblur"] = _timed(
+            train_deblur_task.fn, warehouse, entry.env_id, [entry],
+            {entry.log_id: ing["fingerprint"]}, seed, False)
+    if deblur != "none":
+        deb, times["deblur"] = _timed(deblur_task.fn, warehouse, entry, base["frames"], deblur,
+                                      model, False, False)
+        base["deblurred"] = deb["fingerprint"]
+    seg, times["segment"] = _timed(segment_task.fn, warehouse, entry, base, deblur, {}, False,
+                                   False)
+    built, times["map"] = _timed(map_task.fn, warehouse, entry.env_id, [entry],
+                                 {entry.log_id: seg["fingerprint"] + ":" + base["poses"]},
+                                 deblur, {}, False, False)
+    crops, times["crops"] = _timed(crops_task.fn, warehouse, entry,
+                                   {**base, "map": built["fingerprint"]}, deblur,
+                                   built["map_version"], {}, {}, False, False)
+    n = ing["rows"]
+    pipeline_s = sum(v for k, v in times.items() if k != "train_deblur")
+    return {
+        "frames": n, "wall_s": round(pipeline_s, 2),
+        "frames_per_s": round(n / pipeline_s, 1) if pipeline_s else None,
+        "stage_s": {k: round(v, 2) for k, v in times.items()},
+        "stage_share": {k: round(v / pipeline_s, 3) for k, v in times.items()
+                        if k != "train_deblur"},
+        "instances": built.get("instances"), "crops": crops["rows"],
+    }
+
+
+def bench_map_speed(data_root: Path, n_frames: int = 600,
+                    deblur_options: tuple[str, ...] = ("none", "classical", "learned"),
+                    ) -> dict[str, Any]:
+    """7-Scenes as a compressed ROS1 bag with TF (as robots record it), raw to crops."""
+    src = data_root / "sevenscenes-redkitchen"
+    out: dict[str, Any] = {"log": f"7-Scenes redkitchen, {n_frames} frames, ros1 compressed + tf"}
+    with tempfile.TemporaryDirectory(prefix="bridgenav-bench-map-") as tmp:
+        bag = sevenscenes_to_log(src, Path(tmp) / "kitchen.bag", "ros1", with_tf=True,
+                                 n_frames=n_frames, compressed=True)
+        for deblur in deblur_options:
+            wh = Path(tmp) / f"wh-{deblur}"
+            entry = LogEntry(bag, "bench", "kitchen", "kitchen")
+            out[f"deblur={deblur}"] = run_pipeline_timed(wh, entry, deblur)
+    return out
