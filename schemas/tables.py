@@ -211,7 +211,7 @@ _SPECS = [
                 FP,
             ]
         ),
-        ("env_id",),
+        ("env_id", "object_name"),
         "User photos of objects to find (training shots and queries), originals kept.",
     ),
     TableSpec(

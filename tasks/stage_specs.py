@@ -11,7 +11,9 @@ DEBLUR = StageSpec("deblur", ("tasks/deblur", *_COMMON), ("deblurred",))
 SEGMENT = StageSpec("segment", ("tasks/segment", *_COMMON), ("segments",))
 MAP = StageSpec("map", ("tasks/mapping", *_COMMON), ("voxels", "instances"))
 CROPS = StageSpec("crops", ("tasks/crops", "tasks/mapping", *_COMMON), ("crops",))
+IMPORT_CROPS = StageSpec("import_crops", ("tasks/import_crops", "tasks/photos", *_COMMON),
+                         ("crops", "photo_links"))
 
-STAGES: dict[str, StageSpec] = {s.name: s for s in (INGEST, POSES, DEBLUR, SEGMENT, MAP, CROPS)}
+STAGES: dict[str, StageSpec] = {s.name: s for s in (INGEST, POSES, DEBLUR, SEGMENT, MAP, CROPS, IMPORT_CROPS)}
 #: Stage order of `bridgenav run`; forcing one stage forces every later one.
 PIPELINE_ORDER = ("ingest", "poses", "deblur", "segment", "map", "crops")

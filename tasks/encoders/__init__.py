@@ -1,0 +1,20 @@
+"""Image encoders for retrieval: EfficientNet-Lite0 (ImageNet wheel weights), ResNet-18/50."""
+
+from tasks.encoders.base import BACKBONES, BackboneName, Encoder
+from tasks.encoders.build import build_encoder, lite0_weights_path, load_trained_encoder
+from tasks.encoders.checkpoints import CheckpointError
+from tasks.encoders.embed import embed_images
+from tasks.encoders.preprocess import Image, preprocess
+
+__all__ = [
+    "BACKBONES",
+    "BackboneName",
+    "CheckpointError",
+    "Encoder",
+    "Image",
+    "build_encoder",
+    "embed_images",
+    "lite0_weights_path",
+    "load_trained_encoder",
+    "preprocess",
+]

@@ -1,0 +1,111 @@
+"""Fine-tuning hyper-parameters (pydantic, so the model registry can store them as JSON)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from tasks.encoders import BackboneName
+from tasks.encoders.preprocess import EVAL_RESIZE_RATIO
+
+Method = Literal["simview", "crossia", "crossia_dann"]
+
+LR_REFERENCE_BATCH = 32
+
+
+class AugmentConfig(BaseModel):
+    """The authors' train-time augmentation; no random crop, no flip."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    brightness: float = 0.4
+    contrast: float = 0.4
+    saturation: float = 0.2
+    hue: float = 0.1
+    jitter_p: float = Field(default=0.8, ge=0, le=1)
+    grayscale_p: float = Field(default=0.2, ge=0, le=1)
+    blur_sigma: tuple[float, float] = (0.1, 2.0)
+    blur_p: float = Field(default=0.5, ge=0, le=1)
+
+
+class DannConfig(BaseModel):
+    """Gradient reversal weight lambda(p) = 2 / (1 + exp(-gamma p)) - 1, p = training progress."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    gamma: float = 10.0
+    loss_weight: float = 1.0
+
+
+class TrainConfig(BaseModel):
+    """Defaults fit two CPU cores at demo scale; `paper_profile` is the published setting."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    method: Method = "crossia"
+    shots: int = Field(
+        default=5, ge=0, description="photos per target used for training (recorded)"
+    )
+    backbone: BackboneName = "efficientnet_lite0"
+    weights: Path | None = Field(
+        default=None, description="None: wheel ImageNet weights (Lite0) / random init (ResNet)"
+    )
+    input_size: int = Field(
+        default=128, ge=32, description="train-time square side; embeddings use eval_size"
+    )
+    epochs: int = Field(default=8, ge=1)
+    batch_size: int = Field(default=32, ge=2)
+    lr: float = Field(default=0.1, gt=0, description=f"learning rate at batch {LR_REFERENCE_BATCH}")
+    momentum: float = 0.9
+    weight_decay: float = 1.5e-6
+    seed: int = 0
+    p_cross: float = Field(
+        default=0.5,
+        ge=0,
+        le=1,
+        description="chance an anchor whose instance has photos gets a photo",
+    )
+    augment: AugmentConfig = AugmentConfig()
+    dann: DannConfig = DannConfig()
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    threads: int | None = Field(
+        default=None,
+        ge=1,
+        description="CPU intra-op threads for the run (None: leave torch's setting); on an "
+        "oversubscribed machine 1 thread ran 7-10x faster than 2",
+    )
+    amp: Literal["auto", "on", "off"] = Field(default="auto", description="auto: on iff CUDA")
+
+    @property
+    def effective_lr(self) -> float:
+        return self.lr * self.batch_size / LR_REFERENCE_BATCH
+
+    @property
+    def eval_size(self) -> int:
+        """Centre-crop side for embedding: train squashes to 256 and eval crops 224 from 256."""
+        return round(self.input_size / EVAL_RESIZE_RATIO)
+
+    @classmethod
+    def paper_profile(
+        cls, weights: Path, method: Method = "crossia", shots: int = 5, seed: int = 0
+    ) -> TrainConfig:
+        """The authors' released setting: ResNet-50 from the SimSiam ImageNet checkpoint, 256 px
+        squashed (224 eval), batch 32 at lr 0.1, 1000 epochs, mixed precision on CUDA.
+
+        The paper's text says batch 256 and lr 0.07 instead; at this project's linear scaling that
+        is TrainConfig(..., batch_size=256, lr=0.07 * 32 / 256).
+        """
+        return cls(
+            method=method,
+            shots=shots,
+            backbone="resnet50",
+            weights=weights,
+            input_size=256,
+            epochs=1000,
+            batch_size=32,
+            lr=0.1,
+            seed=seed,
+            amp="auto",
+        )

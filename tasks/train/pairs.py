@@ -1,0 +1,70 @@
+"""Which two images form each training pair.
+
+Policy (the paper's text, not the authors' script): every robot crop is the anchor of exactly
+one pair per epoch. If its instance has training photos, the partner is a random photo of it
+with probability p_cross (a cross pair); otherwise the partner is a random *different* robot
+crop of the same instance (a robot pair), or the crop itself, augmented independently, when the
+instance has a single crop. The authors' script uses p_cross = 1, so instances with photos never
+get robot pairs; SimView is p_cross = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass(frozen=True)
+class Pairs:
+    """Indices into the image pool: robot crops first, then photos."""
+
+    first: torch.Tensor
+    second: torch.Tensor
+    labels: torch.Tensor
+
+    def __len__(self) -> int:
+        return len(self.first)
+
+    def batches(self, batch_size: int) -> list[Pairs]:
+        """Consecutive slices; a trailing single pair is dropped (BatchNorm needs two)."""
+        out = []
+        for start in range(0, len(self), batch_size):
+            end = min(start + batch_size, len(self))
+            if end - start >= 2:
+                sl = slice(start, end)
+                out.append(Pairs(self.first[sl], self.second[sl], self.labels[sl]))
+        return out
+
+
+def _members(labels: torch.Tensor, n_classes: int, offset: int = 0) -> list[torch.Tensor]:
+    return [torch.nonzero(labels == c).flatten() + offset for c in range(n_classes)]
+
+
+def epoch_pairs(
+    crop_labels: torch.Tensor,
+    photo_labels: torch.Tensor,
+    n_classes: int,
+    p_cross: float,
+    generator: torch.Generator,
+) -> Pairs:
+    n_crops = len(crop_labels)
+    crops_of = _members(crop_labels, n_classes)
+    photos_of = _members(photo_labels, n_classes, offset=n_crops)
+    anchors = torch.randperm(n_crops, generator=generator)
+    draws = torch.rand(n_crops, generator=generator)
+    picks = torch.rand(n_crops, generator=generator)
+    partners = torch.empty_like(anchors)
+    for i, a in enumerate(anchors.tolist()):
+        y = int(crop_labels[a])
+        photos = photos_of[y]
+        if len(photos) and draws[i] < p_cross:
+            partners[i] = photos[int(picks[i] * len(photos))]
+            continue
+        crops = crops_of[y]
+        if len(crops) == 1:
+            partners[i] = a
+            continue
+        others = crops[crops != a]
+        partners[i] = others[int(picks[i] * len(others))]
+    return Pairs(anchors, partners, crop_labels[anchors])

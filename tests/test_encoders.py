@@ -1,0 +1,132 @@
+"""Encoders: weight loading (wheel, torchvision, SimSiam formats), numerics, embeddings."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from tasks.encoders import CheckpointError, build_encoder, embed_images, preprocess
+from tasks.encoders.build import lite0_weights_path
+from tasks.encoders.checkpoints import load_strict, read_state_dict, split_checkpoint
+from tasks.encoders.efficientnet_lite import EfficientNetLite0
+from tasks.encoders.resnet import ResNet
+from tasks.train import heads
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread() -> Iterator[None]:
+    """The shared test machine oversubscribes its cores; two OpenMP threads then spin-wait."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _random_images(n: int, seed: int = 0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return [
+        rng.integers(0, 256, (int(rng.integers(20, 90)), int(rng.integers(20, 90)), 3), np.uint8)
+        for _ in range(n)
+    ]
+
+
+def test_lite0_wheel_weights_load_strictly_all_296_tensors() -> None:
+    sd = read_state_dict(lite0_weights_path())
+    parts = split_checkpoint(sd)
+    assert parts.imagenet_head is not None
+    assert len(sd) == 296
+    assert len(parts.backbone) + len(parts.imagenet_head) == 296
+    load_strict(EfficientNetLite0(), parts.backbone, "wheel")
+    nn.Linear(1280, 1000).load_state_dict(parts.imagenet_head, strict=True)
+
+
+def test_lite0_classifies_a_real_photo() -> None:
+    cbook = pytest.importorskip("matplotlib.cbook")
+    from PIL import Image
+
+    with cbook.get_sample_data("grace_hopper.jpg") as f:
+        photo = np.asarray(Image.open(f).convert("RGB"))
+    parts = split_checkpoint(read_state_dict(lite0_weights_path()))
+    assert parts.imagenet_head is not None
+    fc = nn.Linear(1280, 1000)
+    fc.load_state_dict(parts.imagenet_head)
+    encoder = build_encoder("efficientnet_lite0").eval()
+    with torch.no_grad():
+        logits = fc(encoder(preprocess([photo], 224, train=True)))
+    assert int(logits.argmax()) in (652, 834)  # military uniform, suit
+
+
+def test_embeddings_are_finite_and_unit_norm() -> None:
+    encoder = build_encoder("efficientnet_lite0")
+    emb = embed_images(encoder, _random_images(5), size=64, batch_size=2)
+    assert emb.shape == (5, 1280) and emb.dtype == np.float32
+    assert np.isfinite(emb).all()
+    np.testing.assert_allclose(np.linalg.norm(emb, axis=1), 1.0, atol=1e-5)
+
+
+def test_preprocess_geometry_and_range() -> None:
+    wide = np.full((50, 100, 3), 255, np.uint8)
+    wide[:, :20] = 0
+    eval_x = preprocess([wide], 32, train=False)
+    train_x = preprocess([wide], 32, train=True)
+    assert eval_x.shape == train_x.shape == (1, 3, 32, 32)
+    assert eval_x.min() == 1.0  # the centre crop drops the black left band
+    assert train_x.min() == 0.0  # squashing keeps it
+    with pytest.raises(ValueError, match="uint8"):
+        preprocess([wide.astype(np.float32)], 32, train=False)
+
+
+def test_frozen_stages_stay_in_eval_mode_and_frozen() -> None:
+    for encoder in (build_encoder("efficientnet_lite0"), build_encoder("resnet18")):
+        encoder.train()
+        frozen = [m for s in encoder.frozen_stages() for m in s.modules()]
+        assert frozen and not any(m.training for m in frozen)
+        assert all(m.training for m in encoder.last_stage().modules())
+        assert not any(p.requires_grad for s in encoder.frozen_stages() for p in s.parameters())
+        assert all(p.requires_grad for p in encoder.last_stage().parameters())
+
+
+def test_resnet18_from_torchvision_format(tmp_path: Path) -> None:
+    source = ResNet("resnet18")
+    sd = dict(source.state_dict())
+    sd |= {"fc.weight": torch.randn(1000, 512), "fc.bias": torch.randn(1000)}
+    torch.save(sd, tmp_path / "tv.pth")
+    encoder = build_encoder("resnet18", tmp_path / "tv.pth")
+    for k, v in encoder.state_dict().items():
+        assert torch.equal(v, sd[k]), k
+    assert encoder.feature_dim == 512
+    assert encoder(torch.rand(2, 3, 64, 64)).shape == (2, 512)
+
+
+def test_simsiam_format_splits_into_backbone_projector_predictor(tmp_path: Path) -> None:
+    backbone = ResNet("resnet18").state_dict()
+    proj, pred = heads.projector(512).state_dict(), heads.predictor().state_dict()
+    sd = {f"module.encoder.{k}": v for k, v in backbone.items()}
+    sd |= {f"module.encoder.fc.{k}": v for k, v in proj.items()}
+    sd |= {f"module.predictor.{k}": v for k, v in pred.items()}
+    torch.save({"epoch": 100, "arch": "resnet18", "state_dict": sd}, tmp_path / "simsiam.pth.tar")
+
+    encoder = build_encoder("resnet18", tmp_path / "simsiam.pth.tar")
+    assert all(torch.equal(v, backbone[k]) for k, v in encoder.state_dict().items())
+    parts = split_checkpoint(read_state_dict(tmp_path / "simsiam.pth.tar"))
+    assert parts.projector is not None and parts.predictor is not None
+    load_strict(heads.projector(512), parts.projector, "projector")
+    load_strict(heads.predictor(), parts.predictor, "predictor")
+
+
+def test_mismatching_checkpoint_names_the_keys(tmp_path: Path) -> None:
+    sd = dict(ResNet("resnet18").state_dict())
+    del sd["layer2.0.conv1.weight"]
+    sd["layer5.0.conv1.weight"] = torch.zeros(1)
+    torch.save(sd, tmp_path / "bad.pth")
+    with pytest.raises(CheckpointError) as err:
+        build_encoder("resnet18", tmp_path / "bad.pth")
+    assert "layer2.0.conv1.weight" in str(err.value)
+    assert "layer5.0.conv1.weight" in str(err.value)
+    with pytest.raises(CheckpointError, match="shape mismatches"):
+        build_encoder("resnet50", tmp_path / "bad.pth")

@@ -1,0 +1,218 @@
+"""Fine-tuning: heads, pairing, losses, gradient reversal, frozen BatchNorm, determinism, and a
+two-domain toy task that CrossIA must improve."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from tasks.encoders import build_encoder, embed_images, load_trained_encoder
+from tasks.train import TrainConfig, TrainData, TrainResult, train_encoder
+from tasks.train.dann import reversal_weight, reverse_grad
+from tasks.train.losses import pair_loss
+from tasks.train.pairs import epoch_pairs
+
+COLOURS = ((220, 40, 40), (40, 170, 60), (50, 80, 220))
+N_TOY = 12  # 4 shapes x 3 colours
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread() -> Iterator[None]:
+    """The shared test machine oversubscribes its cores; two OpenMP threads then spin-wait."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _draw(
+    img: np.ndarray, kind: int, colour: tuple[int, int, int], cx: int, cy: int, r: int
+) -> None:
+    if kind == 0:
+        cv2.circle(img, (cx, cy), r, colour, -1)
+    elif kind == 1:
+        cv2.rectangle(img, (cx - r, cy - r), (cx + r, cy + r), colour, -1)
+    elif kind == 2:
+        pts = np.array([[cx, cy - r], [cx - r, cy + r], [cx + r, cy + r]], np.int32)
+        cv2.fillPoly(img, [pts], colour)
+    else:
+        cv2.rectangle(img, (cx - r, cy - r // 3), (cx + r, cy + r // 3), colour, -1)
+        cv2.rectangle(img, (cx - r // 3, cy - r), (cx + r // 3, cy + r), colour, -1)
+
+
+def toy_image(instance: int, robot: bool, rng: np.random.Generator, size: int = 64) -> np.ndarray:
+    """A coloured shape; the "robot" domain is blurred, darker and noisy, the "photo" sharp."""
+    img = np.empty((size, size, 3), np.uint8)
+    img[:] = rng.integers(150, 240, 3)
+    r = int(size * rng.uniform(0.25, 0.38))
+    cx, cy = (size // 2 + int(rng.integers(-4, 5)) for _ in range(2))
+    _draw(img, instance % 4, COLOURS[instance // 4], cx, cy, r)
+    if not robot:
+        return img
+    x = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 3.0) * rng.uniform(0.3, 0.5)
+    x += rng.normal(0, 12, x.shape)
+    out: np.ndarray = np.clip(x, 0, 255).astype(np.uint8)
+    return out
+
+
+def toy_data(crops_per: int, photos_per: int, seed: int = 0) -> TrainData:
+    rng = np.random.default_rng(seed)
+    ids = [i for i in range(N_TOY) for _ in range(crops_per)]
+    photo_ids = [i for i in range(N_TOY) for _ in range(photos_per)]
+    return TrainData(
+        crops=[toy_image(i, True, rng) for i in ids],
+        crop_instances=list(ids),
+        photos=[toy_image(i, False, rng) for i in photo_ids],
+        photo_instances=list(photo_ids),
+    )
+
+
+TINY = TrainConfig(method="crossia_dann", input_size=32, epochs=1, batch_size=4, seed=7)
+
+
+@pytest.fixture(scope="module")
+def tiny_runs() -> tuple[TrainResult, TrainResult]:
+    data = toy_data(crops_per=1, photos_per=1)
+    small = TrainData(
+        data.crops[:6], data.crop_instances[:6], data.photos[:3], data.photo_instances[:3]
+    )
+    return train_encoder(small, TINY), train_encoder(small, TINY)
+
+
+def test_reverse_grad_flips_and_scales_the_gradient() -> None:
+    x = torch.tensor([1.0, -2.0, 3.0], requires_grad=True)
+    y = reverse_grad(x, 0.3)
+    assert torch.equal(y, x)
+    (y * torch.tensor([1.0, 2.0, 3.0])).sum().backward()  # type: ignore[no-untyped-call]
+    assert x.grad is not None
+    torch.testing.assert_close(x.grad, torch.tensor([-0.3, -0.6, -0.9]))
+
+
+def test_reversal_weight_ramp() -> None:
+    assert reversal_weight(0.0) == 0.0
+    assert reversal_weight(0.5) == pytest.approx(2 / (1 + math.exp(-5)) - 1)
+    assert reversal_weight(0.5) == pytest.approx(0.98661, abs=1e-5)
+    assert reversal_weight(1.0) == pytest.approx(0.99991, abs=1e-5)
+    assert reversal_weight(0.1) == pytest.approx(0.46212, abs=1e-5)
+
+
+def test_pair_loss_matches_a_hand_computation() -> None:
+    p1 = torch.tensor([[1.0, 0.0]], requires_grad=True)
+    p2 = torch.tensor([[1.0, 1.0]], requires_grad=True)
+    z1 = torch.tensor([[2.0, 0.0]], requires_grad=True)
+    z2 = torch.tensor([[0.0, 1.0]], requires_grad=True)
+    logits1 = torch.tensor([[0.0, 0.0]], requires_grad=True)
+    logits2 = torch.tensor([[math.log(3.0), 0.0]], requires_grad=True)
+    loss = pair_loss(p1, p2, z1, z2, logits1, logits2, torch.tensor([0]))
+    # D(p1, z2) = -cos 90 deg = 0; D(p2, z1) = -cos 45 deg; CE = ln 2 and ln(4/3).
+    assert loss.sim.item() == pytest.approx(0.5 * (0.0 - 1 / math.sqrt(2)))
+    assert loss.ce.item() == pytest.approx(0.5 * (math.log(2) + math.log(4 / 3)))
+    assert loss.total.item() == pytest.approx(loss.sim.item() + loss.ce.item())
+    loss.total.backward()  # type: ignore[no-untyped-call]
+    assert z1.grad is None and z2.grad is None  # stop-gradient on z
+    assert logits1.grad is not None and logits2.grad is not None  # both views classified
+
+
+def test_pairing_policy() -> None:
+    crop_labels = torch.tensor([0, 0, 0, 1, 1, 2])  # class 2 has a single crop
+    photo_labels = torch.tensor([0, 0])  # only class 0 has photos (pool indices 6, 7)
+    g = torch.Generator().manual_seed(0)
+    always = epoch_pairs(crop_labels, photo_labels, 3, p_cross=1.0, generator=g)
+    assert sorted(always.first.tolist()) == list(range(6))  # each crop anchors once
+    for a, b, y in zip(
+        always.first.tolist(), always.second.tolist(), always.labels.tolist(), strict=True
+    ):
+        assert y == int(crop_labels[a])
+        if y == 0:
+            assert b in (6, 7)
+        elif y == 1:
+            assert b != a and b in (3, 4)
+        else:
+            assert b == a
+    never = epoch_pairs(crop_labels, photo_labels, 3, p_cross=0.0, generator=g)
+    assert all(
+        b < 6 and crop_labels[b] == crop_labels[a]
+        for a, b in zip(never.first, never.second, strict=True)
+    )
+    mixed = [epoch_pairs(crop_labels, photo_labels, 3, 0.5, g) for _ in range(40)]
+    partners_of_0 = [
+        int(b) for p in mixed for a, b in zip(p.first, p.second, strict=True) if crop_labels[a] == 0
+    ]
+    assert any(b >= 6 for b in partners_of_0) and any(b < 6 for b in partners_of_0)
+
+
+def test_same_seed_gives_identical_weights(tiny_runs: tuple[TrainResult, TrainResult]) -> None:
+    a, b = tiny_runs
+    assert a.state_dict.keys() == b.state_dict.keys()
+    assert all(torch.equal(a.state_dict[k], b.state_dict[k]) for k in a.state_dict)
+    assert a.config.seed == 7 and [e.total for e in a.curve] == [e.total for e in b.curve]
+
+
+def test_only_the_last_stage_and_heads_change(tiny_runs: tuple[TrainResult, TrainResult]) -> None:
+    result = tiny_runs[0]
+    before = build_encoder("efficientnet_lite0")
+    initial = before.state_dict()
+    last_keys = {f"_blocks.{i}" for i in range(11, 16)} | {"_conv_head", "_bn1"}
+
+    def in_last(key: str) -> bool:
+        return any(key == p or key.startswith(p + ".") for p in last_keys)
+
+    changed = {
+        k for k, v in initial.items() if not torch.equal(v, result.state_dict[f"encoder.{k}"])
+    }
+    assert changed, "the last stage did not train"
+    assert all(in_last(k) for k in changed), sorted(k for k in changed if not in_last(k))
+    assert any(k.endswith("running_mean") for k in changed)  # last stage's BN is in train mode
+    assert any(k.startswith("domain_head.") for k in result.state_dict)
+    assert all(e.domain is not None and e.reversal_weight is not None for e in result.curve)
+
+
+def test_trained_state_dict_loads_back(
+    tiny_runs: tuple[TrainResult, TrainResult], tmp_path: Path
+) -> None:
+    result = tiny_runs[0]
+    result.save(tmp_path / "model.pth")
+    encoder = load_trained_encoder(tmp_path / "model.pth")
+    assert not encoder.training
+    assert all(
+        torch.equal(v, result.state_dict[f"encoder.{k}"]) for k, v in encoder.state_dict().items()
+    )
+
+
+def test_paper_profile() -> None:
+    cfg = TrainConfig.paper_profile(Path("simsiam.pth.tar"))
+    assert (cfg.backbone, cfg.input_size, cfg.eval_size, cfg.epochs) == ("resnet50", 256, 224, 1000)
+    assert cfg.effective_lr == pytest.approx(0.1)
+    assert TrainConfig(batch_size=64).effective_lr == pytest.approx(0.2)
+
+
+def _mrr(encoder: torch.nn.Module, queries: TrainData, db: TrainData, size: int) -> float:
+    q = embed_images(encoder, queries.photos, size=size)  # type: ignore[arg-type]
+    c = embed_images(encoder, db.crops, size=size)  # type: ignore[arg-type]
+    sims = q @ c.T
+    crop_ids = np.array(db.crop_instances)
+    scores = np.stack([sims[:, crop_ids == k].max(axis=1) for k in range(N_TOY)], axis=1)
+    truth = np.array(queries.photo_instances)
+    true_score = scores[np.arange(len(truth)), truth]
+    ranks = (scores >= true_score[:, None]).sum(axis=1)  # ties count against the true instance
+    return float((1.0 / ranks).mean())
+
+
+@pytest.mark.slow
+def test_crossia_bridges_a_toy_domain_gap(tmp_path: Path) -> None:
+    data = toy_data(crops_per=8, photos_per=2, seed=0)
+    queries = toy_data(crops_per=1, photos_per=3, seed=1)
+    cfg = TrainConfig(method="crossia", input_size=64, epochs=3, batch_size=16, seed=0)
+    before = _mrr(build_encoder("efficientnet_lite0"), queries, data, cfg.eval_size)
+    result = train_encoder(data, cfg)
+    assert result.curve[-1].total < result.curve[0].total
+    path = tmp_path / "toy.pth"
+    result.save(path)
+    after = _mrr(load_trained_encoder(path), queries, data, cfg.eval_size)
+    assert after > before + 0.05, (before, after)
