@@ -196,12 +196,6 @@ def _later(name: str, needs: str, doc: str) -> None:
                                              "ignore_unknown_options": True})(command)
 
 
-_later("import-crops", "training and evaluation are not built yet",
-       "Import an external crop dataset (robot/, photos/train/, photos/query/).")
-_later("train", "training is not built yet",
-       "Fine-tune an image encoder (simview, crossia, crossia_dann).")
-_later("embed", "embedding is not built yet", "Embed crops and photos with a model version.")
-_later("evaluate", "evaluation is not built yet", "Compute SR/MRR/MR for the current data.")
 _later("benchmark", "training and evaluation are not built yet",
        "Reproduce the paper's tables on the demo world.")
 _later("locate", "retrieval and the navigation map are not built yet",
@@ -212,12 +206,91 @@ _later("demo", "the nightly flow is not built yet",
        "Build the demo world and run the whole pipeline on it.")
 
 
+EnvOpt = Annotated[str | None, typer.Option(help="Environment (home); default home0.")]
+DeblurOpt = Annotated[str, typer.Option(help="Which crops: none, classical or learned deblur.")]
+
+
+def _env(env_id: str | None) -> str:
+    from tasks.logs.manifest import DEFAULT_ENV
+
+    return env_id or DEFAULT_ENV
+
+
 @photos_app.command("add")
 def photos_add(
     folder: Annotated[Path, typer.Argument(help="Folder with train/<object>/ and query/<object>/.")],
+    env_id: EnvOpt = None,
 ) -> None:
     """Register user photos (EXIF-rotated, RGB, content-hashed, originals kept)."""
-    _not_available("photos add", "photo registration is not built yet")
+    root = _prefect()
+    from flows.learn import photos_flow
+
+    _print_json(photos_flow(warehouse=root, env_id=_env(env_id), folder=folder))
+
+
+@app.command("import-crops")
+def import_crops(
+    folder: Annotated[Path, typer.Argument(help="DIR with robot/<instance>/, photos/train/, "
+                                                "photos/query/.")],
+    env_id: EnvOpt = None,
+    force: Annotated[bool, typer.Option(help="Re-import even when unchanged.")] = False,
+) -> None:
+    """Import an external crop dataset as an environment's map, crops, photos and links."""
+    root = _prefect()
+    from flows.learn import import_crops_flow
+
+    _print_json(import_crops_flow(warehouse=root, env_id=_env(env_id), folder=folder,
+                                  force=force))
+
+
+@app.command()
+def train(
+    method: Annotated[str, typer.Option(help="simview, crossia or crossia_dann.")] = "crossia",
+    shots: Annotated[
+        int | None, typer.Option(help="Training photos per object (default: all).")
+    ] = None,
+    env_id: EnvOpt = None,
+    deblur: DeblurOpt = "none",
+    epochs: Annotated[int | None, typer.Option(help="Training epochs.")] = None,
+    input_size: Annotated[int | None, typer.Option(help="Train-time input side, px.")] = None,
+    seed: Annotated[int, typer.Option(help="Random seed (recorded with the model).")] = 0,
+) -> None:
+    """Fine-tune an image encoder so robot crops match phone photos; register the model."""
+    root = _prefect()
+    from flows.learn import train_flow
+
+    overrides = {k: v for k, v in {"epochs": epochs, "input_size": input_size}.items()
+                 if v is not None}
+    _print_json(train_flow(warehouse=root, env_id=_env(env_id), method=method, shots=shots,
+                           deblur=deblur, overrides=overrides, seed=seed))
+
+
+@app.command()
+def embed(
+    model: Annotated[str, typer.Option("--model", help="Model version, or 'pretrained'.")],
+    env_id: EnvOpt = None,
+    deblur: DeblurOpt = "none",
+) -> None:
+    """Embed the environment's crops and photos with a model version."""
+    root = _prefect()
+    from flows.learn import embed_flow
+
+    _print_json(embed_flow(warehouse=root, env_id=_env(env_id), model_version=model,
+                           deblur=deblur))
+
+
+@app.command()
+def evaluate(
+    env_id: EnvOpt = None,
+    deblur: DeblurOpt = "none",
+    sift_keypoints: Annotated[int, typer.Option(help="Keypoints per query photo.")] = 300,
+) -> None:
+    """SR/MRR/MR of SIFT matching, the pretrained encoder and the newest trained models."""
+    root = _prefect()
+    from flows.learn import evaluate_flow
+
+    _print_json(evaluate_flow(warehouse=root, env_id=_env(env_id), deblur=deblur,
+                              sift_keypoints=sift_keypoints))
 
 
 @bench_app.command("ingest")

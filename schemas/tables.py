@@ -259,13 +259,14 @@ _SPECS = [
         pa.schema(
             [
                 ROBOT_OPT, ENV, _f("model_version", pa.string()),
+                _f("map_version", pa.string()),  # the map whose crops were embedded
                 _f("item_kind", pa.string()),  # 'crop' | 'photo'
                 _f("item_id", pa.string()),
                 _f("vector", pa.list_(pa.float32())),
                 FP,
             ]
         ),
-        ("env_id", "model_version"),
+        ("env_id", "model_version", "map_version"),
         "L2-normalised embeddings of crops and photos, keyed by model version.",
     ),
     TableSpec(
