@@ -33,6 +33,7 @@ app.add_typer(photos_app, name="photos")
 class _State:
     warehouse: Path = warehouse_root()
     verbose: bool = False
+    wait: bool = True
 
 
 WarehouseOpt = Annotated[
@@ -45,14 +46,23 @@ WarehouseOpt = Annotated[
 def _main(
     warehouse: WarehouseOpt = None,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Show Prefect's logs.")] = False,
+    wait: Annotated[
+        bool, typer.Option(help="Wait while another run writes to the warehouse (else refuse).")
+    ] = True,
 ) -> None:
     _State.warehouse = warehouse_root(warehouse)
     _State.verbose = verbose
+    _State.wait = wait
 
 
-def _prefect() -> Path:
-    """Configure Prefect for this warehouse; call before importing any flow module."""
+def _prefect(write: bool = True) -> Path:
+    """Configure Prefect for this warehouse (call before importing any flow module) and, for
+    commands that write, wait until no other bridgenav process writes to it."""
     configure_prefect(_State.warehouse, _State.verbose)
+    if write:
+        from tasks.warehouse.lock import acquire_writer_lock
+
+        acquire_writer_lock(_State.warehouse, wait=_State.wait)
     return _State.warehouse
 
 
@@ -80,7 +90,7 @@ def world(
     lidar: Annotated[bool, typer.Option(help="Write 3D LiDAR scans.")] = True,
 ) -> None:
     """Generate the demo world: a home as a robot log, phone photos and ground truth."""
-    _prefect()
+    _prefect(write=False)
     try:
         from flows.world import world_flow
     except ImportError:
@@ -200,10 +210,6 @@ _later("benchmark", "training and evaluation are not built yet",
        "Reproduce the paper's tables on the demo world.")
 _later("locate", "retrieval and the navigation map are not built yet",
        "Turn a query photo into a navigation goal.")
-_later("nightly", "the nightly flow is not built yet",
-       "Discover new logs and rebuild maps, encoders, embeddings and evaluations.")
-_later("demo", "the nightly flow is not built yet",
-       "Build the demo world and run the whole pipeline on it.")
 
 
 EnvOpt = Annotated[str | None, typer.Option(help="Environment (home); default home0.")]
@@ -214,6 +220,61 @@ def _env(env_id: str | None) -> str:
     from tasks.logs.manifest import DEFAULT_ENV
 
     return env_id or DEFAULT_ENV
+
+
+@app.command()
+def nightly(
+    logs: Annotated[Path, typer.Option("--logs", help="Folder of robot logs (manifest.csv "
+                                                       "inside names robot/env ids).")],
+    photos: Annotated[
+        Path | None, typer.Option(help="Photo folder to register first (train/, query/).")
+    ] = None,
+    ground_truth: Annotated[
+        Path | None, typer.Option(help="Demo-world folder: link photos by its ground truth.")
+    ] = None,
+    links: Annotated[
+        Path | None, typer.Option(help="CSV object_name,instance_id of manual links.")
+    ] = None,
+    robot_id: Annotated[str | None, typer.Option(help="Robot of logs the manifest omits.")] = None,
+    env_id: EnvOpt = None,
+    train_method: Annotated[
+        list[str] | None, typer.Option(help="Methods to (re)train (repeatable).")
+    ] = None,
+    deblur: DeblurOpt = "none",
+    force: Annotated[
+        str | None, typer.Option(help="Recompute this stage and every later one.")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+) -> None:
+    """Rebuild maps, encoders, embeddings and evaluations for every log; cached stages skip."""
+    root = _prefect()
+    from flows.nightly import nightly_flow
+
+    methods = tuple(train_method or ["crossia"])
+    summary = nightly_flow(
+        warehouse=root, logs_dir=logs, photos_dir=photos, ground_truth=ground_truth,
+        links_csv=links, robot_id=robot_id, env_id=env_id, train_methods=methods,
+        evaluate_methods=("sift", "pretrained", *methods), deblur=deblur, force_from=force,
+        seed=seed,
+    )
+    _print_json(summary)
+
+
+@app.command()
+def demo(
+    seed: Annotated[int, typer.Option(help="World and training seed.")] = 0,
+    small: Annotated[bool, typer.Option("--small", help="The small world (a quick look).")] = False,
+    assets: Annotated[
+        Path | None, typer.Option(help="Folder of real scanned meshes to add to the world.")
+    ] = None,
+) -> None:
+    """Build the demo world and run the whole pipeline on it; print the results table."""
+    root = _prefect()
+    from flows.demo import demo_flow
+
+    result = demo_flow(warehouse=root, seed=seed, small=small, assets=assets)
+    typer.echo(f"world: {result['world']['world']}  report: {result['report']}")
+    typer.echo(result["table"])
 
 
 @photos_app.command("add")
@@ -307,15 +368,34 @@ def bench_ingest(
 
 
 @bench_app.command("map")
-def bench_map() -> None:
-    """Map and crop quality on the demo world."""
-    _not_available("bench map", "mapping is not built yet")
+def bench_map(
+    data: Annotated[
+        Path | None, typer.Option(help="Shared data folder (default: $BRIDGENAV_DATA).")
+    ] = None,
+    frames: Annotated[int, typer.Option(help="7-Scenes frames for the speed run.")] = 600,
+    deblur: Annotated[
+        list[str] | None, typer.Option(help="Deblur options to time (repeatable).")
+    ] = None,
+    world: Annotated[
+        Path | None, typer.Option(help="Demo-world folder (default: generate seed 0).")
+    ] = None,
+) -> None:
+    """Map/crop quality on the demo world and pipeline frames/s on 7-Scenes."""
+    from tasks.bench_map import run_bench_map
+
+    _print_json(run_bench_map(_data_root(data), frames, tuple(deblur or ["none", "classical",
+                                                                          "learned"]), world))
 
 
 @bench_app.command("eval")
-def bench_eval() -> None:
-    """Ranking and metrics speed, product path vs numpy."""
-    _not_available("bench eval", "evaluation is not built yet")
+def bench_eval(
+    queries: Annotated[int, typer.Option(help="Query photos.")] = 640,
+    crops: Annotated[int, typer.Option(help="Crops.")] = 2000,
+) -> None:
+    """Ranking + metrics: the product's SQL path vs pure numpy, same numbers, as a ratio."""
+    from tasks.evaluate.bench import bench_eval as run
+
+    _print_json(run(n_queries=queries, n_crops=crops))
 
 
 @app.command()

@@ -79,3 +79,65 @@ def bench_map_speed(data_root: Path, n_frames: int = 600,
             entry = LogEntry(bag, "bench", "kitchen", "kitchen")
             out[f"deblur={deblur}"] = run_pipeline_timed(wh, entry, deblur)
     return out
+
+
+def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
+    """The world's log raw -> crops, then instances and crops against its ground truth."""
+    from tasks.benchmark.ground_truth import WorldTruth, crop_label_accuracy, match_map
+    from tasks.warehouse.store import read_partition
+
+    truth = WorldTruth(world)
+    bag = next(p for p in sorted(world.iterdir()) if p.suffix == ".bag")
+    with tempfile.TemporaryDirectory(prefix="bridgenav-bench-world-") as tmp:
+        wh = Path(tmp)
+        entry = LogEntry(bag, "bench", "world", "world")
+        timing = run_pipeline_timed(wh, entry, deblur)
+        built = next(r for r in _stage_partitions(wh, "map"))
+        voxels = read_partition(wh, "voxels", built)
+        crops = read_partition(wh, "crops", {**built, "log_id": "world"})
+        poses = read_partition(wh, "poses", {"env_id": "world", "log_id": "world"})
+        matched = match_map(truth, voxels, poses)
+        labels = crop_label_accuracy(truth, crops, matched["object_of_instance"])
+    instance_of = {g: m for m, g in matched["object_of_instance"].items()}
+    by_name = {o["name"]: int(o["id"]) for o in truth.objects}
+    frames_per_target = {}
+    for name in truth.targets:
+        inst = instance_of.get(by_name[name])
+        rows = [] if inst is None else [
+            f for f, i in zip(crops["frame_idx"].to_pylist(), crops["instance_id"].to_pylist(),
+                              strict=True) if i == inst]
+        frames_per_target[name] = len(set(rows))
+    return {
+        "instances": {k: matched[k] for k in ("precision", "recall", "mean_iou")}
+        | {"n_map_instances": matched["n_instances"], "n_gt_objects": matched["n_objects"],
+           "rule": "objects above 5 cm, one-to-one voxel IoU matching"},
+        "crops": {"n_crops": crops.num_rows, "n_frames": timing["frames"],
+                  "label_accuracy": labels["accuracy"],
+                  "instances_with_crops": len(set(crops["instance_id"].to_pylist())),
+                  "target_crop_frames": frames_per_target,
+                  "targets_with_crops": sum(1 for v in frames_per_target.values() if v > 0)},
+        "timing": timing,
+    }
+
+
+def _stage_partitions(root: Path, stage: str) -> list[dict[str, Any]]:
+    import json
+
+    from tasks.warehouse.store import read_table
+
+    runs = read_table(root, "stage_runs", filters=[("stage", "=", stage)])
+    return [json.loads(p) for p in runs["partition_json"].to_pylist()]
+
+
+def run_bench_map(data_root: Path, n_frames: int, deblur_options: tuple[str, ...],
+                  world: Path | None) -> dict[str, Any]:
+    from tasks.world.generate import generate_world
+
+    out: dict[str, Any] = {"speed_7scenes": bench_map_speed(data_root, n_frames, deblur_options)}
+    if world is None:
+        with tempfile.TemporaryDirectory(prefix="bridgenav-bench-worldgen-") as tmp:
+            generate_world(Path(tmp) / "world", seed=0, progress=False)
+            out["demo_world"] = bench_map_quality(Path(tmp) / "world")
+    else:
+        out["demo_world"] = bench_map_quality(world)
+    return out

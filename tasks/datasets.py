@@ -20,6 +20,22 @@ class DataError(ValueError):
     pass
 
 
+def joined_fingerprints(table: pa.Table) -> str:
+    """The distinct partition fingerprints behind some rows: changes when any of them does."""
+    return ",".join(sorted(set(table["fingerprint"].to_pylist())))
+
+
+def linked_photos_fingerprint(root: Path, env_id: str, map_version: str) -> str:
+    """EnvData.fingerprints()["photos"] without reading the images."""
+    links = read_table(root, "photo_links", filters=[("env_id", "=", env_id),
+                                                     ("map_version", "=", map_version)],
+                       columns=["object_name"])
+    photos = read_table(root, "photos", filters=[("env_id", "=", env_id)],
+                        columns=["object_name", "fingerprint"])
+    linked = photos.filter(pc.is_in(photos["object_name"], links["object_name"]))
+    return joined_fingerprints(linked)
+
+
 def current_map_version(root: Path, env_id: str, deblur: str = "none") -> str:
     """The newest map (built or imported) of the environment under this deblur option."""
     runs = read_table(root, "stage_runs", filters=[("env_id", "=", env_id)])
@@ -50,10 +66,7 @@ class EnvData:
     link_source: str
 
     def fingerprints(self) -> dict[str, str]:
-        def fp(t: pa.Table) -> str:
-            return ",".join(sorted(set(t["fingerprint"].to_pylist())))
-
-        return {"crops": fp(self.crops), "photos": fp(self.photos),
+        return {"crops": joined_fingerprints(self.crops), "photos": joined_fingerprints(self.photos),
                 "links": json.dumps(self.links, sort_keys=True)}
 
     def crop_images(self) -> list[np.ndarray]:

@@ -1,4 +1,4 @@
-"""Import open3d after preloading libusb, which open3d's CPU wheel links against but does not ship."""
+"""open3d, imported after preloading libusb (the CPU wheel links it but does not ship it)."""
 
 import ctypes
 

@@ -12,9 +12,12 @@ import numpy as np
 import pytest
 import torch
 
-from tasks.encoders import build_encoder, embed_images, load_trained_encoder
+from tasks.encoders import BackboneName, build_encoder, embed_images, load_trained_encoder
 from tasks.train import TrainConfig, TrainData, TrainResult, train_encoder
+from tasks.train.augment import build_augment
+from tasks.train.config import AugmentConfig
 from tasks.train.dann import reversal_weight, reverse_grad
+from tasks.train.loop import build_feature_cache
 from tasks.train.losses import pair_loss
 from tasks.train.pairs import epoch_pairs
 
@@ -76,13 +79,15 @@ def toy_data(crops_per: int, photos_per: int, seed: int = 0) -> TrainData:
 TINY = TrainConfig(method="crossia_dann", input_size=32, epochs=1, batch_size=4, seed=7)
 
 
-@pytest.fixture(scope="module")
-def tiny_runs() -> tuple[TrainResult, TrainResult]:
+@pytest.fixture(scope="module", params=["off", "augmented"])
+def tiny_runs(request: pytest.FixtureRequest) -> tuple[TrainResult, TrainResult]:
+    """Two runs with the same seed and data, per feature-cache mode."""
     data = toy_data(crops_per=1, photos_per=1)
     small = TrainData(
         data.crops[:6], data.crop_instances[:6], data.photos[:3], data.photo_instances[:3]
     )
-    return train_encoder(small, TINY), train_encoder(small, TINY)
+    cfg = TINY.model_copy(update={"feature_cache": request.param})
+    return train_encoder(small, cfg), train_encoder(small, cfg)
 
 
 def test_reverse_grad_flips_and_scales_the_gradient() -> None:
@@ -154,6 +159,55 @@ def test_same_seed_gives_identical_weights(tiny_runs: tuple[TrainResult, TrainRe
     assert a.config.seed == 7 and [e.total for e in a.curve] == [e.total for e in b.curve]
 
 
+def test_feature_cache_size_is_reported(tiny_runs: tuple[TrainResult, TrainResult]) -> None:
+    result = tiny_runs[0]
+    if result.config.feature_cache == "off":
+        assert result.feature_cache_bytes == 0
+    else:
+        # 9 images x 4 copies of Lite0's block-10 output (112 ch, 1/16 of 32 px), float16
+        assert result.feature_cache_bytes == 9 * 4 * 112 * 2 * 2 * 2
+        assert result.feature_cache_s > 0
+
+
+def test_auto_feature_cache_is_on_for_cpu_only() -> None:
+    assert TrainConfig().uses_feature_cache("cpu")
+    assert not TrainConfig().uses_feature_cache("cuda")
+    assert TrainConfig(feature_cache="augmented").uses_feature_cache("cuda")
+    assert not TrainConfig(feature_cache="off").uses_feature_cache("cpu")
+    assert TrainConfig.paper_profile(Path("simsiam.pth.tar")).feature_cache == "off"
+
+
+@pytest.mark.parametrize("backbone", ["efficientnet_lite0", "resnet18"])
+def test_frozen_split_composes_to_the_forward(backbone: BackboneName) -> None:
+    encoder = build_encoder(backbone).eval()
+    x = torch.rand(2, 3, 64, 64)
+    with torch.no_grad():
+        full, split = encoder(x), encoder.forward_from_frozen(encoder.frozen_forward(x))
+    torch.testing.assert_close(split, full)
+
+
+def test_feature_cache_holds_the_frozen_maps_of_seeded_augmentations() -> None:
+    encoder = build_encoder("efficientnet_lite0")
+    augment = build_augment(AugmentConfig())
+    pool = torch.from_numpy(
+        np.stack([toy_image(i, True, np.random.default_rng(i)) for i in range(5)])
+    )
+    pool = pool.permute(0, 3, 1, 2).contiguous()
+    torch.manual_seed(3)
+    cache = build_feature_cache(encoder, pool, augment, 2, torch.device("cpu"), batch_size=3)
+    assert cache.shape == (10, 112, 4, 4) and cache.dtype == torch.float16
+    assert encoder.training  # mode restored
+    torch.manual_seed(3)
+    x = pool.float() / 255
+    views = [torch.cat([augment(x[:3]), augment(x[3:])]) for _ in range(2)]
+    encoder.eval()
+    with torch.no_grad():
+        want = torch.cat([encoder(v) for v in views])
+        got = encoder.forward_from_frozen(cache.float())
+    torch.testing.assert_close(got, want, atol=2e-2, rtol=2e-2)
+    assert not torch.equal(cache[:5], cache[5:])  # the copies are different augmentations
+
+
 def test_only_the_last_stage_and_heads_change(tiny_runs: tuple[TrainResult, TrainResult]) -> None:
     result = tiny_runs[0]
     before = build_encoder("efficientnet_lite0")
@@ -205,10 +259,19 @@ def _mrr(encoder: torch.nn.Module, queries: TrainData, db: TrainData, size: int)
 
 
 @pytest.mark.slow
-def test_crossia_bridges_a_toy_domain_gap(tmp_path: Path) -> None:
+@pytest.mark.parametrize("feature_cache", ["off", "augmented"])
+def test_crossia_bridges_a_toy_domain_gap(tmp_path: Path, feature_cache: str) -> None:
     data = toy_data(crops_per=8, photos_per=2, seed=0)
     queries = toy_data(crops_per=1, photos_per=3, seed=1)
-    cfg = TrainConfig(method="crossia", input_size=64, epochs=3, batch_size=16, seed=0)
+    cfg = TrainConfig(
+        method="crossia",
+        input_size=64,
+        # the cache's 4 fixed augmentations per image learn a little slower on this tiny set
+        epochs=3 if feature_cache == "off" else 5,
+        batch_size=16,
+        seed=0,
+        feature_cache=feature_cache,  # type: ignore[arg-type]
+    )
     before = _mrr(build_encoder("efficientnet_lite0"), queries, data, cfg.eval_size)
     result = train_encoder(data, cfg)
     assert result.curve[-1].total < result.curve[0].total

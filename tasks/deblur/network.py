@@ -22,7 +22,8 @@ class DeblurNet(nn.Module):
     """Predicts a residual added to the blurred input; Bx3xHxW in [0, 1] in and out.
 
     Working on 2x2 pixel-unshuffled input quadruples the receptive field per layer for the cost,
-    so a few blocks span the 15 px blur kernels the training data uses.
+    so a few blocks span the 15 px blur kernels the training data uses. The head sees the input
+    centred on zero, so its ReLUs start out balanced whatever the frame's brightness.
     """
 
     def __init__(self, width: int = 32, blocks: int = 4) -> None:
@@ -45,6 +46,7 @@ class DeblurNet(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         height, width = x.shape[-2:]
         padded = F.pad(x, (0, width % 2, 0, height % 2), mode="replicate")
-        features = self.body(F.relu(self.head(F.pixel_unshuffle(padded, 2))))
+        centred = F.pixel_unshuffle(padded - 0.5, 2)
+        features = self.body(F.relu(self.head(centred)))
         residual = F.pixel_shuffle(self.tail(features), 2)
         return (padded + residual)[..., :height, :width]

@@ -24,6 +24,10 @@ def motion_kernel(length: float, angle_rad: float) -> np.ndarray:
     end = (round((centre + dx) * scale), round((centre + dy) * scale))
     cv2.line(canvas, start, end, 1.0, thickness=_SUPERSAMPLE, lineType=cv2.LINE_AA, shift=shift)
     kernel = cv2.resize(canvas, (size, size), interpolation=cv2.INTER_AREA)
+    # A line is point-symmetric about its middle; the anti-aliased raster is not quite (it bleeds
+    # a little further down/right), which shifts the blurred image against the sharp one. Averaging
+    # with the 180-degree rotation puts the centroid exactly on the centre pixel.
+    kernel = kernel + kernel[::-1, ::-1]
     return np.asarray(kernel / kernel.sum(), np.float32)
 
 

@@ -60,7 +60,7 @@ def train_deblur_net(
     sharp_frames: list[np.ndarray],
     seed: int = 0,
     epochs: int = 3,
-    pairs: int = 1024,
+    pairs: int = 2048,
     patch: int = 64,
     batch_size: int = 16,
     lr: float = 2e-3,
@@ -70,7 +70,14 @@ def train_deblur_net(
     device: torch.device | str | None = None,
     progress: bool = False,
 ) -> DeblurTrainResult:
-    """Trains with an L1 loss and Adam under cosine decay; an epoch is one pass over the pairs."""
+    """Trains with a mean-squared-error loss and Adam under cosine decay; an epoch is one pass over
+    the pairs.
+
+    MSE rather than L1: the restoration residual is small next to the sensor noise and JPEG error,
+    so the sign-only L1 gradient is dominated by noise in flat regions and the net stays at the
+    identity; MSE weights the large errors at blurred edges, which is where deblurring gains (and
+    where PSNR, itself an MSE measure, is decided).
+    """
     started = time.perf_counter()
     tune_malloc()
     target = torch.device(device) if device is not None else default_device()
@@ -92,7 +99,7 @@ def train_deblur_net(
             total = 0.0
             for step in range(steps_per_epoch):
                 index = order[step * batch_size : (step + 1) * batch_size]
-                loss = F.l1_loss(net(inputs[index]), targets[index])
+                loss = F.mse_loss(net(inputs[index]), targets[index])
                 optimiser.zero_grad(set_to_none=True)
                 loss.backward()  # type: ignore[no-untyped-call]
                 optimiser.step()
@@ -112,7 +119,7 @@ def train_deblur_net(
         "patch": patch,
         "batch_size": batch_size,
         "lr": lr,
-        "loss": "l1",
+        "loss": "mse",
         "kernel_px": [MIN_KERNEL_PX, MAX_KERNEL_PX],
         "train_frames": len(train_frames),
         "eval_frames": len(eval_frames),

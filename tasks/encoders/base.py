@@ -41,6 +41,17 @@ class Encoder(nn.Module, ABC):
         """Normalised input -> last feature map (N x D x h x w)."""
 
     @abstractmethod
+    def frozen_map(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalised input -> the frozen stages' output, the input of `last_stage()`."""
+
+    @abstractmethod
+    def last_stage_map(self, h: torch.Tensor) -> torch.Tensor:
+        """`frozen_map` output -> last feature map.
+
+        feature_map(x) == last_stage_map(frozen_map(x)).
+        """
+
+    @abstractmethod
     def last_stage(self) -> nn.Module:
         """The part that fine-tuning trains."""
 
@@ -62,3 +73,14 @@ class Encoder(nn.Module, ABC):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = (x - self.mean) / self.std
         return self.feature_map(x).mean(dim=(2, 3))
+
+    def frozen_forward(self, x: torch.Tensor) -> torch.Tensor:
+        """RGB in [0, 1] -> the frozen stages' feature map (what a feature cache stores)."""
+        return self.frozen_map((x - self.mean) / self.std)
+
+    def forward_from_frozen(self, h: torch.Tensor) -> torch.Tensor:
+        """`frozen_forward` output -> pooled feature.
+
+        forward(x) == forward_from_frozen(frozen_forward(x)).
+        """
+        return self.last_stage_map(h).mean(dim=(2, 3))

@@ -106,6 +106,17 @@ class EfficientNetLite0(Encoder):
             x = block(x)
         return F.relu6(self._bn1(self._conv_head(x)))
 
+    def frozen_map(self, x: torch.Tensor) -> torch.Tensor:
+        x = F.relu6(self._bn0(self._conv_stem(x)))
+        for block in self._blocks[:LAST_STAGE_FIRST_BLOCK]:
+            x = block(x)
+        return x
+
+    def last_stage_map(self, h: torch.Tensor) -> torch.Tensor:
+        for block in self._blocks[LAST_STAGE_FIRST_BLOCK:]:
+            h = block(h)
+        return F.relu6(self._bn1(self._conv_head(h)))
+
     def last_stage(self) -> nn.Module:
         return nn.ModuleList([*self._blocks[LAST_STAGE_FIRST_BLOCK:], self._conv_head, self._bn1])
 

@@ -92,6 +92,15 @@ class ResNet(Encoder):
         out: torch.Tensor = self.layer4(x)
         return out
 
+    def frozen_map(self, x: torch.Tensor) -> torch.Tensor:
+        x = F.max_pool2d(F.relu(self.bn1(self.conv1(x))), 3, 2, 1)
+        out: torch.Tensor = self.layer3(self.layer2(self.layer1(x)))
+        return out
+
+    def last_stage_map(self, h: torch.Tensor) -> torch.Tensor:
+        out: torch.Tensor = self.layer4(h)
+        return out
+
     def last_stage(self) -> nn.Module:
         return self.layer4
 

@@ -12,8 +12,8 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from tasks.photos.folder import photos_table, scan_photo_folder
-from tasks.warehouse.fingerprint import fingerprint_json
-from tasks.warehouse.stages import StageKey, StageOutcome, record_stage_run
+from tasks.warehouse.fingerprint import fingerprint_json, fingerprint_paths
+from tasks.warehouse.stages import StageKey, StageOutcome, last_run_fingerprint, record_stage_run
 from tasks.warehouse.store import read_partition, write_partition
 
 
@@ -45,13 +45,18 @@ def merge_photos(root: Path, env_id: str, new: pa.Table) -> dict[str, int]:
 @task(name="add-photos", cache_policy=NO_CACHE)
 def photos_add_task(warehouse: Path, env_id: str, folder: Path) -> dict[str, Any]:
     started = time.time_ns()
+    folder_fp = fingerprint_paths([folder])
+    if last_run_fingerprint(warehouse, env_id, "photos") == folder_fp:
+        outcome = StageOutcome("photos", folder_fp, cached=True)
+        record_stage_run(warehouse, StageKey(env_id), outcome, {"folder": str(folder)},
+                         {"folder": folder_fp}, None, started, partition={"env_id": env_id})
+        return {"fingerprint": folder_fp, "added": 0, "cached": True}
     entries = scan_photo_folder(folder)
     built = photos_table(entries, env_id, fingerprint="", added_ns=started)
     counts = merge_photos(warehouse, env_id, built.table)
     detail = {**counts, "duplicates_in_folder": [str(p) for p in built.duplicates]}
-    fp = fingerprint_json(sorted(built.table["photo_id"].to_pylist()))
-    outcome = StageOutcome("photos", fp, cached=counts["added"] == 0, n_rows=counts["added"],
-                           detail=detail)
+    outcome = StageOutcome("photos", folder_fp, cached=counts["added"] == 0,
+                           n_rows=counts["added"], detail=detail)
     record_stage_run(warehouse, StageKey(env_id), outcome, {"folder": str(folder)},
-                     {"photos": fp}, None, started, partition={"env_id": env_id})
-    return {"fingerprint": fp, **detail}
+                     {"folder": folder_fp}, None, started, partition={"env_id": env_id})
+    return {"fingerprint": folder_fp, "cached": False, **detail}

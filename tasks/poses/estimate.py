@@ -36,12 +36,14 @@ class PoseReport:
 
 
 def resolve_method(frames: pa.Table, scans: pa.Table, config: PoseConfig) -> PoseMethod:
+    """'auto': LiDAR odometry when the log has scans (wheel odometry drifts, a 360 deg scan
+    matcher does not drift as fast), else the log's own poses, else RGB-D odometry."""
     if config.method != "auto":
         return config.method
-    if odometry_gap_problem(frames, config.odom_max_gap_s) is None:
-        return "odometry"
     if scans.num_rows:
         return "kiss_icp_lidar"
+    if odometry_gap_problem(frames, config.odom_max_gap_s) is None:
+        return "odometry"
     return "rgbd_odometry"
 
 
@@ -76,8 +78,9 @@ def estimate_poses(
 ) -> tuple[pa.Table, PoseReport]:
     """Camera pose in the world frame for every frame of one log (a valid ``poses`` table).
 
-    'auto' takes the log's own poses when they cover every frame (interior gaps up to
-    ``odom_max_gap_s`` interpolated), else KISS-ICP on the scans, else RGB-D odometry.
+    'auto' runs KISS-ICP on the log's LiDAR scans when it has any, else takes the log's own
+    poses when they cover every frame (interior gaps up to ``odom_max_gap_s`` interpolated),
+    else RGB-D odometry; an estimated trajectory is anchored to the odometry frame.
     """
     if frames.num_rows == 0:
         raise PoseError("estimate_poses: the frames table is empty")

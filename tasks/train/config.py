@@ -11,6 +11,7 @@ from tasks.encoders import BackboneName
 from tasks.encoders.preprocess import EVAL_RESIZE_RATIO
 
 Method = Literal["simview", "crossia", "crossia_dann"]
+FeatureCache = Literal["auto", "off", "augmented"]
 
 LR_REFERENCE_BATCH = 32
 
@@ -77,10 +78,24 @@ class TrainConfig(BaseModel):
         "oversubscribed machine 1 thread ran 7-10x faster than 2",
     )
     amp: Literal["auto", "on", "off"] = Field(default="auto", description="auto: on iff CUDA")
+    feature_cache: FeatureCache = Field(
+        default="auto",
+        description="off: augment and run the frozen stages every step (the paper's loop); "
+        "augmented: run them once on `augment_copies` seeded augmentations of each image and "
+        "train on the cached maps, each view drawing one copy; auto: augmented on CPU, off on CUDA",
+    )
+    augment_copies: int = Field(
+        default=4, ge=1, description="augmented copies per image in the feature cache"
+    )
 
     @property
     def effective_lr(self) -> float:
         return self.lr * self.batch_size / LR_REFERENCE_BATCH
+
+    def uses_feature_cache(self, device_type: str) -> bool:
+        if self.feature_cache == "auto":
+            return device_type != "cuda"
+        return self.feature_cache == "augmented"
 
     @property
     def eval_size(self) -> int:
@@ -92,7 +107,8 @@ class TrainConfig(BaseModel):
         cls, weights: Path, method: Method = "crossia", shots: int = 5, seed: int = 0
     ) -> TrainConfig:
         """The authors' released setting: ResNet-50 from the SimSiam ImageNet checkpoint, 256 px
-        squashed (224 eval), batch 32 at lr 0.1, 1000 epochs, mixed precision on CUDA.
+        squashed (224 eval), batch 32 at lr 0.1, 1000 epochs, mixed precision on CUDA, fresh
+        augmentation through the whole network every step (no feature cache).
 
         The paper's text says batch 256 and lr 0.07 instead; at this project's linear scaling that
         is TrainConfig(..., batch_size=256, lr=0.07 * 32 / 256).
@@ -108,4 +124,5 @@ class TrainConfig(BaseModel):
             lr=0.1,
             seed=seed,
             amp="auto",
+            feature_cache="off",
         )

@@ -1,17 +1,24 @@
-"""train_encoder: CrossIA / SimView / CrossIA+DANN fine-tuning of the last backbone stage."""
+"""train_encoder: CrossIA / SimView / CrossIA+DANN fine-tuning of the last backbone stage.
+
+Two ways to get the backbone features of a batch, sharing everything else (pairs, losses, DANN,
+optimiser, schedule): "off" augments every view anew and runs the whole backbone (the paper's
+loop); "augmented" runs the frozen stages once, before training, on `augment_copies` seeded
+augmentations of every image, and each step runs only the last stage on cached maps.
+"""
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from tasks.encoders import build_encoder
+from tasks.encoders import Encoder, build_encoder
 from tasks.encoders.checkpoints import CheckpointParts, read_state_dict, split_checkpoint
 from tasks.encoders.preprocess import resize_batch
 from tasks.torch_runtime import device as default_device
@@ -20,9 +27,9 @@ from tasks.train.augment import build_augment
 from tasks.train.config import TrainConfig
 from tasks.train.dann import reversal_weight, reverse_grad
 from tasks.train.data import TrainData
-from tasks.train.losses import pair_loss
+from tasks.train.losses import PairLoss, pair_loss
 from tasks.train.model import FineTuneModel
-from tasks.train.pairs import epoch_pairs
+from tasks.train.pairs import Pairs, epoch_pairs
 from tasks.train.result import EpochLosses, TrainResult
 
 
@@ -51,11 +58,123 @@ def _pretrained_heads(config: TrainConfig) -> CheckpointParts | None:
     return split_checkpoint(read_state_dict(config.weights), str(config.weights))
 
 
+CACHE_BATCH = 128
+
+# Pooled backbone features (f1, f2) of a batch's two views, with gradient through the last stage.
+ViewFeatures = Callable[[Pairs], tuple[torch.Tensor, torch.Tensor]]
+
+
+@dataclass(frozen=True)
+class StepLoss:
+    total: torch.Tensor
+    pair: PairLoss
+    domain: torch.Tensor | None
+
+
+def step_loss(
+    model: FineTuneModel,
+    f1: torch.Tensor,
+    f2: torch.Tensor,
+    batch: Pairs,
+    n_crops: int,
+    reversal: float,
+    config: TrainConfig,
+) -> StepLoss:
+    """The CrossIA / SimView pair loss on backbone features, plus the DANN term when the model
+    has a domain head: both views (robot crops and photos) train the discriminator behind a
+    gradient reversal of weight `reversal`. Shared by the fresh and the cached-feature loops."""
+    z1, z2 = model.projector(f1), model.projector(f2)
+    p1, p2 = model.predictor(z1), model.predictor(z2)
+    labels = batch.labels.to(f1.device)
+    pair = pair_loss(p1, p2, z1, z2, model.classifier(f1), model.classifier(f2), labels)
+    if model.domain_head is None:
+        return StepLoss(pair.total, pair, None)
+    feats = reverse_grad(torch.cat([f1, f2]), reversal)
+    domains = torch.cat([batch.first, batch.second]).ge(n_crops).long().to(f1.device)
+    domain = F.cross_entropy(model.domain_head(feats), domains)
+    return StepLoss(pair.total + config.dann.loss_weight * domain, pair, domain)
+
+
+def fresh_view_features(
+    encoder: Encoder, pool: torch.Tensor, augment: torch.nn.Module, dev: torch.device
+) -> ViewFeatures:
+    """The paper's loop: augment both views anew and run the whole backbone every step."""
+
+    def view(idx: torch.Tensor) -> torch.Tensor:
+        x = pool[idx].to(dev, non_blocking=True).float().div_(255)
+        out: torch.Tensor = augment(x)
+        f: torch.Tensor = encoder(out.contiguous(memory_format=torch.channels_last))
+        return f
+
+    return lambda batch: (view(batch.first), view(batch.second))
+
+
+def build_feature_cache(
+    encoder: Encoder,
+    pool: torch.Tensor,
+    augment: torch.nn.Module,
+    copies: int,
+    dev: torch.device,
+    batch_size: int = CACHE_BATCH,
+    progress: bool = False,
+) -> torch.Tensor:
+    """float16 (copies * N) x C x h x w frozen-stage maps, row k * N + i holding the k-th
+    augmentation of pool image i; augmentation draws from the (seeded) torch RNG, copy by copy.
+
+    The frozen stages are in eval mode whatever the encoder's mode, so these are exactly the
+    maps the fresh loop would compute for the same augmented images."""
+    n = len(pool)
+    was_training = encoder.training
+    encoder.eval()
+    cache: torch.Tensor | None = None
+    starts = [(k, s) for k in range(copies) for s in range(0, n, batch_size)]
+    with torch.no_grad():
+        for k, s in tqdm(starts, desc="feature cache", disable=not progress):
+            x = pool[s : s + batch_size].to(dev, non_blocking=True).float().div_(255)
+            x = augment(x).contiguous(memory_format=torch.channels_last)
+            h = encoder.frozen_forward(x).half()
+            if cache is None:
+                cache = torch.empty(
+                    (copies * n, *h.shape[1:]), dtype=torch.float16, device=dev
+                ).contiguous(memory_format=torch.channels_last)
+            cache[k * n + s : k * n + s + len(h)] = h
+    encoder.train(was_training)
+    assert cache is not None
+    return cache
+
+
+def cached_view_features(
+    encoder: Encoder, cache: torch.Tensor, copies: int, generator: torch.Generator
+) -> ViewFeatures:
+    """Each view picks one of its image's cached augmentations at random (seeded); a pair of an
+    image with itself (an instance with one crop) gets two different copies when copies > 1."""
+    n = len(cache) // copies
+
+    def view(idx: torch.Tensor, copy: torch.Tensor) -> torch.Tensor:
+        h = cache[(copy * n + idx).to(cache.device)].float()
+        f: torch.Tensor = encoder.forward_from_frozen(
+            h.contiguous(memory_format=torch.channels_last)
+        )
+        return f
+
+    def features(batch: Pairs) -> tuple[torch.Tensor, torch.Tensor]:
+        size = (len(batch),)
+        c1 = torch.randint(copies, size, generator=generator)
+        c2 = torch.randint(copies, size, generator=generator)
+        if copies > 1:
+            shift = torch.randint(1, copies, size, generator=generator)
+            c2 = torch.where(batch.first == batch.second, (c1 + shift) % copies, c2)
+        return view(batch.first, c1), view(batch.second, c2)
+
+    return features
+
+
 def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) -> TrainResult:
     start = time.perf_counter()
     tune_malloc()
     dev = _device(config)
     use_amp = config.amp == "on" or (config.amp == "auto" and dev.type == "cuda")
+    use_cache = config.uses_feature_cache(dev.type)
     seed_everything(config.seed)
     with _cpu_settings(dev.type == "cpu", config.threads):
         class_ids = data.class_ids()
@@ -85,11 +204,6 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
         augment = build_augment(config.augment).to(dev)
         generator = torch.Generator().manual_seed(config.seed)
 
-        def views(idx: torch.Tensor) -> torch.Tensor:
-            x = pool[idx].to(dev, non_blocking=True).float().div_(255)
-            out: torch.Tensor = augment(x)
-            return out.contiguous(memory_format=torch.channels_last)
-
         p_cross = config.p_cross if use_photos else 0.0
         epoch_batches = [
             epoch_pairs(crop_labels, photo_labels, len(class_ids), p_cross, generator).batches(
@@ -97,6 +211,22 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
             )
             for _ in range(config.epochs)
         ]
+        cache_bytes, cache_s = 0, 0.0
+        if use_cache:
+            cache_start = time.perf_counter()
+            with torch.autocast(dev.type, enabled=use_amp):
+                cache = build_feature_cache(
+                    model.encoder, pool, augment, config.augment_copies, dev, progress=progress
+                )
+            cache_bytes = cache.numel() * cache.element_size()
+            cache_s = time.perf_counter() - cache_start
+            del pool
+            copy_generator = torch.Generator().manual_seed(config.seed + 1)
+            features = cached_view_features(
+                model.encoder, cache, config.augment_copies, copy_generator
+            )
+        else:
+            features = fresh_view_features(model.encoder, pool, augment, dev)
         total_steps = sum(len(b) for b in epoch_batches)
         step, n_images, train_s = 0, 0, 0.0
         curve: list[EpochLosses] = []
@@ -109,31 +239,21 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
             weight = None
             epoch_start = time.perf_counter()
             for batch in tqdm(batches, desc=f"epoch {epoch + 1}", disable=not progress):
-                labels = batch.labels.to(dev)
-                x1, x2 = views(batch.first), views(batch.second)
+                if model.domain_head is not None:
+                    weight = reversal_weight(step / total_steps, config.dann.gamma)
                 with torch.autocast(dev.type, enabled=use_amp):
-                    f1, f2 = model.encoder(x1), model.encoder(x2)
-                    z1, z2 = model.projector(f1), model.projector(f2)
-                    p1, p2 = model.predictor(z1), model.predictor(z2)
-                    loss = pair_loss(
-                        p1, p2, z1, z2, model.classifier(f1), model.classifier(f2), labels
-                    )
-                    total = loss.total
-                    if model.domain_head is not None:
-                        weight = reversal_weight(step / total_steps, config.dann.gamma)
-                        feats = reverse_grad(torch.cat([f1, f2]), weight)
-                        domains = torch.cat([batch.first, batch.second]).ge(n_crops).long()
-                        domain = F.cross_entropy(model.domain_head(feats), domains.to(dev))
-                        total = total + config.dann.loss_weight * domain
-                        sums["domain"] += domain.item()
+                    f1, f2 = features(batch)
+                    loss = step_loss(model, f1, f2, batch, n_crops, weight or 0.0, config)
                 optimizer.zero_grad(set_to_none=True)
-                scaled: torch.Tensor = scaler.scale(total)
+                scaled: torch.Tensor = scaler.scale(loss.total)
                 scaled.backward()  # type: ignore[no-untyped-call]
                 scaler.step(optimizer)
                 scaler.update()
-                sums["total"] += total.item()
-                sums["sim"] += loss.sim.item()
-                sums["ce"] += loss.ce.item()
+                sums["total"] += loss.total.item()
+                sums["sim"] += loss.pair.sim.item()
+                sums["ce"] += loss.pair.ce.item()
+                if loss.domain is not None:
+                    sums["domain"] += loss.domain.item()
                 step += 1
                 n_images += 2 * len(batch)
             train_s += time.perf_counter() - epoch_start
@@ -162,4 +282,6 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
         images_per_s=n_images / train_s if train_s > 0 else 0.0,
         device=str(dev),
         amp=use_amp,
+        feature_cache_bytes=cache_bytes,
+        feature_cache_s=cache_s,
     )

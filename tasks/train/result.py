@@ -39,6 +39,10 @@ class TrainResult:
     images_per_s: float
     device: str
     amp: bool
+    feature_cache_bytes: int = 0
+    """Size of the cached frozen feature maps (0 when the run augmented every step)."""
+    feature_cache_s: float = 0.0
+    """Seconds spent building that cache (part of wall_s, not of images_per_s)."""
 
     def save(self, path: Path) -> None:
         torch.save(self.state_dict, path)

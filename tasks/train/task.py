@@ -49,7 +49,7 @@ def train_task(warehouse: Path, env_id: str, method: str, shots: int | None, deb
     version = model_version_for(method, shots, fp)
     cached = find_model(warehouse, env_id, version) is not None
     detail: dict[str, Any] = {"model_version": version, "map_version": data.map_version,
-                              "link_source": data.link_source}
+                              "link_source": data.link_source, "shots": shots_used}
     if not cached:
         result = train_encoder(train_data(data, shots, method != "simview"), config,
                                progress=progress)

@@ -17,7 +17,7 @@ from typing import Any
 import pyarrow as pa
 
 from tasks.warehouse.fingerprint import code_version, fingerprint_json, source_fingerprint
-from tasks.warehouse.store import partition_fingerprint, write_partition
+from tasks.warehouse.store import partition_fingerprint, read_table, write_partition
 
 
 @dataclass(frozen=True)
@@ -141,3 +141,12 @@ def run_stage(
     outcome.wall_s = (time.time_ns() - started) / 1e9
     record_stage_run(root, key, outcome, params, inputs, seed, started, partition=values)
     return outcome
+
+
+def last_run_fingerprint(root: Path, env_id: str, stage: str) -> str | None:
+    """Fingerprint of the newest successful run of an environment-level stage."""
+    runs = read_table(root, "stage_runs", filters=[("env_id", "=", env_id),
+                                                   ("stage", "=", stage)])
+    done = [r for r in runs.select(["status", "finished_ns", "fingerprint"]).to_pylist()
+            if r["status"] in ("done", "cached")]
+    return max(done, key=lambda r: r["finished_ns"])["fingerprint"] if done else None

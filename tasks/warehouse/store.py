@@ -116,11 +116,16 @@ def read_partition(root: Path, table_name: str, values: Mapping[str, object]) ->
     return pa.concat_tables([pq.read_table(f, schema=spec.arrow_schema) for f in files])
 
 
-def read_table(root: Path, table_name: str, filters: Any = None) -> pa.Table:
-    """Every partition of a table (optionally filtered with pyarrow's DNF filters)."""
+def read_table(
+    root: Path, table_name: str, filters: Any = None, columns: list[str] | None = None
+) -> pa.Table:
+    """Every partition of a table (optionally filtered with pyarrow's DNF filters), optionally
+    only some columns."""
     spec = get_spec(table_name)
+    schema = spec.arrow_schema
     files = sorted(table_dir(root, table_name).rglob("part-*.parquet"))
     if not files:
-        return spec.arrow_schema.empty_table()
-    parts = [pq.read_table(f, schema=spec.arrow_schema, filters=filters) for f in files]
+        empty = schema.empty_table()
+        return empty.select(columns) if columns else empty
+    parts = [pq.read_table(f, schema=schema, filters=filters, columns=columns) for f in files]
     return pa.concat_tables(parts)

@@ -1,0 +1,63 @@
+"""Flow ``demo``: the built-in demo world (generated once), then the nightly flow on it."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import uuid
+from pathlib import Path
+from typing import Any
+
+from prefect import flow, task
+from prefect.cache_policies import NO_CACHE
+
+from flows.nightly import nightly_flow
+from tasks.evaluate.summary import results_markdown, results_rows
+from tasks.world.generate import generate_world
+
+DEMO_ENV = "demo"
+DEMO_ROBOT = "demo-robot"
+
+
+def world_dir_for(warehouse: Path, seed: int, small: bool) -> Path:
+    return warehouse / "demo" / f"world-seed{seed}{'-small' if small else ''}"
+
+
+@task(name="demo-world", cache_policy=NO_CACHE)
+def ensure_world(out: Path, seed: int, small: bool, assets: Path | None,
+                 progress: bool) -> dict[str, Any]:
+    """Generate the world unless a complete one with this seed is there (written aside, then
+    renamed into place, so a killed generation leaves nothing half-made)."""
+    marker = out / "world.json"
+    if marker.is_file():
+        meta = json.loads(marker.read_text())
+        if meta.get("seed") == seed and bool(meta.get("small")) == small:
+            return {"world": str(out), "cached": True}
+    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex}.tmp")
+    try:
+        generate_world(tmp, seed=seed, small=small, assets=assets, progress=progress)
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return {"world": str(out), "cached": False}
+
+
+@flow(name="demo")
+def demo_flow(warehouse: Path, seed: int = 0, small: bool = False, assets: Path | None = None,
+              sift_keypoints: int = 300, progress: bool = True) -> dict[str, Any]:
+    world = world_dir_for(warehouse, seed, small)
+    world.parent.mkdir(parents=True, exist_ok=True)
+    made = ensure_world(world, seed, small, assets, progress)
+    nightly = nightly_flow(
+        warehouse=warehouse, logs_dir=world, photos_dir=world / "photos", ground_truth=world,
+        robot_id=DEMO_ROBOT, env_id=DEMO_ENV, train_methods=("crossia",), shots=5,
+        evaluate_methods=("sift", "pretrained", "crossia"), sift_keypoints=sift_keypoints,
+        seed=seed, progress=progress,
+    )
+    run_ids = [e["run_id"] for e in nightly["envs"][DEMO_ENV]["evaluations"]]
+    rows = results_rows(warehouse, DEMO_ENV, run_ids)
+    return {"world": made, "report": nightly["envs"][DEMO_ENV]["report"],
+            "wall_s": nightly["wall_s"], "results": rows, "table": results_markdown(rows)}

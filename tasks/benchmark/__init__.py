@@ -1,0 +1,1 @@
+"""Measuring the pipeline against the demo world's ground truth."""

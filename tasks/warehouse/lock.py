@@ -1,0 +1,51 @@
+"""One writer per warehouse: an advisory lock held for the life of the writing process."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import sys
+import time
+from pathlib import Path
+from typing import IO
+
+_HELD: dict[Path, IO[str]] = {}
+
+
+class WarehouseBusy(RuntimeError):
+    pass
+
+
+def acquire_writer_lock(root: Path, wait: bool = True, poll_s: float = 2.0,
+                        timeout_s: float | None = None) -> None:
+    """Block (or refuse, with ``wait=False``) while another process writes to ``root``.
+
+    The lock is released when the process exits, however it exits, so a killed run never
+    leaves the warehouse locked.
+    """
+    root.mkdir(parents=True, exist_ok=True)
+    path = (root / ".writer.lock").resolve()
+    if path in _HELD:
+        return
+    fh = path.open("a+")
+    started = time.monotonic()
+    told = False
+    while True:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            break
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            if not wait or (timeout_s is not None and time.monotonic() - started > timeout_s):
+                fh.close()
+                raise WarehouseBusy(f"warehouse {root} is being written by {holder}") from None
+            if not told:
+                print(f"waiting for {holder} to finish writing {root} ...", file=sys.stderr)
+                told = True
+            time.sleep(poll_s)
+    fh.seek(0)
+    fh.truncate()
+    fh.write(f"pid {os.getpid()}")
+    fh.flush()
+    _HELD[path] = fh
