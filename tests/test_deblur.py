@@ -170,3 +170,24 @@ def test_exported_program_adapter(tmp_path: Path) -> None:
 def test_learned_without_weights_is_rejected() -> None:
     with pytest.raises(ValueError, match="learned_state"):
         make_deblurrer(DeblurConfig(method="learned"))
+
+
+def test_short_training_improves_psnr_on_synthetic_blur() -> None:
+    """A few seconds of training must raise PSNR on held-out synthetic motion blur. A net stuck at
+    its identity init gains 0 dB; with these settings the former L1 loss gained about 0.06 dB and
+    the MSE loss about 0.18 dB."""
+    frames = [scene(seed) for seed in range(20, 30)]
+    result = train_deblur_net(
+        frames,
+        seed=0,
+        epochs=3,
+        pairs=384,
+        patch=32,
+        batch_size=16,
+        width=16,
+        blocks=2,
+        eval_pairs=64,
+        device="cpu",
+    )
+    assert result.config["loss"] == "mse"
+    assert result.psnr_after > result.psnr_before + 0.12, (result.psnr_before, result.psnr_after)
