@@ -208,8 +208,6 @@ def _later(name: str, needs: str, doc: str) -> None:
 
 _later("benchmark", "training and evaluation are not built yet",
        "Reproduce the paper's tables on the demo world.")
-_later("locate", "retrieval and the navigation map are not built yet",
-       "Turn a query photo into a navigation goal.")
 
 
 EnvOpt = Annotated[str | None, typer.Option(help="Environment (home); default home0.")]
@@ -273,8 +271,26 @@ def demo(
     from flows.demo import demo_flow
 
     result = demo_flow(warehouse=root, seed=seed, small=small, assets=assets)
-    typer.echo(f"world: {result['world']['world']}  report: {result['report']}")
+    typer.echo(f"world: {result['world']['world']}  report: {result['report']['path']}")
     typer.echo(result["table"])
+
+
+@app.command()
+def locate(
+    photo: Annotated[Path, typer.Argument(help="Query photo of the object to find.")],
+    model: Annotated[
+        str | None, typer.Option("--model", help="Model version (default: newest CrossIA).")
+    ] = None,
+    env_id: EnvOpt = None,
+    deblur: DeblurOpt = "none",
+    top_k: Annotated[int, typer.Option(help="How many instances to list.")] = 5,
+) -> None:
+    """Turn a query photo into a navigation goal, or answer "not in the map"."""
+    root = _prefect(write=False)
+    from flows.learn import locate_flow
+
+    _print_json(locate_flow(warehouse=root, env_id=_env(env_id), photo=photo,
+                            model_version=model, deblur=deblur, top_k=top_k))
 
 
 @photos_app.command("add")

@@ -8,9 +8,11 @@ from typing import Any
 from prefect import flow
 
 from tasks.datasets import current_map_version
-from tasks.encoders.task import PRETRAINED, embed_task
+from tasks.encoders.task import embed_task
+from tasks.encoders.versions import PRETRAINED
 from tasks.evaluate.task import evaluate_task
 from tasks.import_crops.task import import_crops_task
+from tasks.locate.task import locate_task
 from tasks.models_query import newest_models
 from tasks.photos.task import photos_add_task
 from tasks.train.task import train_task
@@ -88,3 +90,10 @@ def evaluate_flow(warehouse: Path, env_id: str, deblur: str = "none",
     finally:
         refresh_catalog(warehouse)
     return results
+
+
+@flow(name="locate")
+def locate_flow(warehouse: Path, env_id: str, photo: Path, model_version: str | None = None,
+                deblur: str = "none", top_k: int = 5) -> dict[str, Any]:
+    """Best instances for a query photo and a navigation goal, or "not in the map"."""
+    return locate_task(warehouse, env_id, photo, model_version, deblur, top_k)

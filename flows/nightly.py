@@ -16,7 +16,8 @@ from typing import Any
 from prefect import flow
 
 from flows.run import run_flow
-from tasks.encoders.task import PRETRAINED, embed_task
+from tasks.encoders.task import embed_task
+from tasks.encoders.versions import PRETRAINED
 from tasks.evaluate.task import evaluate_task
 from tasks.logs.discover import discover_logs
 from tasks.photos.link_task import link_photos_task
@@ -100,5 +101,6 @@ def _learn_env(
         evals.append(evaluate_task(warehouse, env, method, version, trained.get("shots"),
                                    deblur, sift_keypoints, force, progress))
     out["evaluations"] = evals
-    out["report"] = report_task(warehouse, env, [e["run_id"] for e in evals], ground_truth)
+    out["report"] = report_task(warehouse, env, [e["run_id"] for e in evals],
+                                ground_truth=ground_truth)
     return out

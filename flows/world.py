@@ -12,11 +12,27 @@ from tasks.world.generate import WorldSummary, generate_world
 
 @task(name="generate-world")
 def generate_world_task(
-    out_dir: Path, seed: int, small: bool, assets: Path | None, formats: tuple[str, ...],
-    odometry: bool, lidar: bool, effects: CameraEffects, progress: bool,
+    out_dir: Path,
+    seed: int,
+    small: bool,
+    assets: Path | None,
+    formats: tuple[str, ...],
+    odometry: bool,
+    lidar: bool,
+    effects: CameraEffects,
+    progress: bool,
 ) -> WorldSummary:
-    return generate_world(out_dir, seed=seed, small=small, assets=assets, formats=formats,
-                          odometry=odometry, lidar=lidar, effects=effects, progress=progress)
+    return generate_world(
+        out_dir,
+        seed=seed,
+        small=small,
+        assets=assets,
+        formats=formats,
+        odometry=odometry,
+        lidar=lidar,
+        effects=effects,
+        progress=progress,
+    )
 
 
 @flow(name="world")
@@ -31,5 +47,14 @@ def world_flow(
     effects: CameraEffects | None = None,
     progress: bool = True,
 ) -> WorldSummary:
-    return generate_world_task(Path(out_dir), seed, small, assets, tuple(formats), odometry, lidar,
-                               effects or CameraEffects(), progress)
+    return generate_world_task(
+        Path(out_dir),
+        seed,
+        small,
+        assets,
+        tuple(formats),
+        odometry,
+        lidar,
+        effects or CameraEffects(),
+        progress,
+    )

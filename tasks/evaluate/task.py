@@ -14,7 +14,7 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from tasks.datasets import EnvData, load_env_data
-from tasks.encoders.task import PRETRAINED, read_embeddings
+from tasks.encoders.versions import PRETRAINED, read_embeddings
 from tasks.evaluate.ranking import metrics_from_ranks, rank_queries
 from tasks.evaluate.sift import sift_scores
 from tasks.evaluate.tables import EvalRunInfo, build_eval_tables

@@ -15,7 +15,7 @@ from tasks.benchmark.ground_truth import WorldTruth, links_from_truth, match_map
 from tasks.datasets import current_map_version
 from tasks.encoders.build import build_encoder
 from tasks.encoders.embed import embed_images
-from tasks.encoders.task import PRETRAINED_SIZE
+from tasks.encoders.versions import PRETRAINED_SIZE
 from tasks.frame_codec import decode_rgb
 from tasks.photos.links import (
     Link,
