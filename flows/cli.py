@@ -66,11 +66,6 @@ def _prefect(write: bool = True) -> Path:
     return _State.warehouse
 
 
-def _not_available(command: str, needs: str) -> None:
-    typer.echo(f"bridgenav {command}: not available in this version ({needs}).", err=True)
-    raise typer.Exit(code=2)
-
-
 def _print_json(obj: Any) -> None:
     typer.echo(json.dumps(obj, indent=2, sort_keys=True, default=str))
 
@@ -91,10 +86,8 @@ def world(
 ) -> None:
     """Generate the demo world: a home as a robot log, phone photos and ground truth."""
     _prefect(write=False)
-    try:
-        from flows.world import world_flow
-    except ImportError:
-        _not_available("world", "the demo world generator is not built yet")
+    from flows.world import world_flow
+
     summary = world_flow(
         out_dir=out, seed=seed, small=small, assets=assets,
         formats=tuple(fmt or ["ros1"]), odometry=odometry, lidar=lidar,
@@ -195,19 +188,6 @@ def run(
     _print_json(summary)
 
 
-def _later(name: str, needs: str, doc: str) -> None:
-    def command(
-        args: Annotated[list[str] | None, typer.Argument(help="Arguments.")] = None,
-    ) -> None:
-        _not_available(name, needs)
-
-    command.__doc__ = doc
-    app.command(name=name, context_settings={"allow_extra_args": True,
-                                             "ignore_unknown_options": True})(command)
-
-
-_later("benchmark", "training and evaluation are not built yet",
-       "Reproduce the paper's tables on the demo world.")
 
 
 EnvOpt = Annotated[str | None, typer.Option(help="Environment (home); default home0.")]
@@ -291,6 +271,21 @@ def locate(
 
     _print_json(locate_flow(warehouse=root, env_id=_env(env_id), photo=photo,
                             model_version=model, deblur=deblur, top_k=top_k))
+
+
+@app.command()
+def benchmark(
+    seed: Annotated[int, typer.Option(help="World and training seed.")] = 0,
+    small: Annotated[bool, typer.Option("--small", help="The small world (a quick look).")] = False,
+    deblur: Annotated[str, typer.Option(help="Deblur of the 'with deblur' rows.")] = "classical",
+) -> None:
+    """Reproduce the paper's Tables I and II on the demo world; write table, plots, report."""
+    root = _prefect()
+    from flows.benchmark import benchmark_flow
+
+    result = benchmark_flow(warehouse=root, seed=seed, small=small, deblur_method=deblur)
+    typer.echo(f"table: {result['markdown']}  report: {result['report']}")
+    typer.echo(result["table"])
 
 
 @photos_app.command("add")
