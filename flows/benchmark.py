@@ -27,9 +27,14 @@ from tasks.warehouse.catalog import refresh_catalog
 
 
 @flow(name="benchmark")
-def benchmark_flow(warehouse: Path, seed: int = 0, small: bool = False,
-                   deblur_method: str = "classical", sift_keypoints: int = 300,
-                   progress: bool = True) -> dict[str, Any]:
+def benchmark_flow(
+    warehouse: Path,
+    seed: int = 0,
+    small: bool = False,
+    deblur_method: str = "classical",
+    sift_keypoints: int = 300,
+    progress: bool = True,
+) -> dict[str, Any]:
     world = world_dir_for(warehouse, seed, small)
     world.parent.mkdir(parents=True, exist_ok=True)
     ensure_world(world, seed, small, None, progress)
@@ -52,20 +57,34 @@ def benchmark_flow(warehouse: Path, seed: int = 0, small: bool = False,
                 train_s = model.get("wall_s")
             if version is not None:
                 embed_task(warehouse, DEMO_ENV, version, deblur, False, progress)
-            ev = evaluate_task(warehouse, DEMO_ENV, method, version, shots, deblur,
-                               sift_keypoints, False, progress)
+            ev = evaluate_task(
+                warehouse, DEMO_ENV, method, version, shots, deblur, sift_keypoints, False, progress
+            )
             result = results_rows(warehouse, DEMO_ENV, [ev["run_id"]])[0]
-            rows.append({**result, "deblurred": deblurred, "train_s": train_s,
-                         "eval_s": time.perf_counter() - t0, "model_version": version})
+            rows.append(
+                {
+                    **result,
+                    "deblurred": deblurred,
+                    "train_s": train_s,
+                    "eval_s": time.perf_counter() - t0,
+                    "model_version": version,
+                }
+            )
     finally:
         refresh_catalog(warehouse)
     table = benchmark_markdown(rows, deblur_method)
     out = warehouse / "benchmarks" / DEMO_ENV
-    atomic_write(out / "benchmark.md", f"# bridgenav benchmark (demo world, seed {seed})\n\n"
-                 f"{table}\n")
+    atomic_write(
+        out / "benchmark.md", f"# bridgenav benchmark (demo world, seed {seed})\n\n{table}\n"
+    )
     atomic_write(out / "benchmark.json", json.dumps(rows, indent=2, default=str))
     report = report_task(warehouse, DEMO_ENV, [r["run_id"] for r in rows], ground_truth=world)
-    create_markdown_artifact(markdown=table, key="benchmark-demo",
-                             description="Paper Tables I and II on the demo world")
-    return {"table": table, "markdown": str(out / "benchmark.md"), "report": report["path"],
-            "rows": rows}
+    create_markdown_artifact(
+        markdown=table, key="benchmark-demo", description="Paper Tables I and II on the demo world"
+    )
+    return {
+        "table": table,
+        "markdown": str(out / "benchmark.md"),
+        "report": report["path"],
+        "rows": rows,
+    }

@@ -38,7 +38,9 @@ class _State:
 
 WarehouseOpt = Annotated[
     Path | None,
-    typer.Option("--warehouse", help="Warehouse root (default: $BRIDGENAV_WAREHOUSE or ./warehouse)."),
+    typer.Option(
+        "--warehouse", help="Warehouse root (default: $BRIDGENAV_WAREHOUSE or ./warehouse)."
+    ),
 ]
 
 
@@ -74,7 +76,9 @@ def _print_json(obj: Any) -> None:
 def world(
     out: Annotated[Path, typer.Option("--out", help="Folder to write the world into.")],
     seed: Annotated[int, typer.Option(help="Random seed; same seed, same bytes.")] = 0,
-    small: Annotated[bool, typer.Option("--small", help="Few frames and objects, for tests.")] = False,
+    small: Annotated[
+        bool, typer.Option("--small", help="Few frames and objects, for tests.")
+    ] = False,
     assets: Annotated[
         Path | None, typer.Option(help="Folder of real scanned meshes to place among objects.")
     ] = None,
@@ -89,15 +93,22 @@ def world(
     from flows.world import world_flow
 
     summary = world_flow(
-        out_dir=out, seed=seed, small=small, assets=assets,
-        formats=tuple(fmt or ["ros1"]), odometry=odometry, lidar=lidar,
+        out_dir=out,
+        seed=seed,
+        small=small,
+        assets=assets,
+        formats=tuple(fmt or ["ros1"]),
+        odometry=odometry,
+        lidar=lidar,
     )
     _print_json(summary)
 
 
 @app.command()
 def ingest(
-    logs: Annotated[list[Path], typer.Argument(help="ROS1 .bag, ROS2 .db3/.mcap, or frame folders.")],
+    logs: Annotated[
+        list[Path], typer.Argument(help="ROS1 .bag, ROS2 .db3/.mcap, or frame folders.")
+    ],
     robot_id: Annotated[str | None, typer.Option(help="Robot that recorded the logs.")] = None,
     env_id: Annotated[str | None, typer.Option(help="Environment (home) the logs are of.")] = None,
     manifest: Annotated[
@@ -122,13 +133,20 @@ def ingest(
 
     entries = resolve_logs(logs, manifest, robot_id, env_id)
     options = {
-        "rgb_topic": rgb_topic, "depth_topic": depth_topic,
-        "camera_info_topic": camera_info_topic, "odom_topic": odom_topic,
-        "lidar_topic": lidar_topic, "world_frame": world_frame, "max_frames": max_frames,
+        "rgb_topic": rgb_topic,
+        "depth_topic": depth_topic,
+        "camera_info_topic": camera_info_topic,
+        "odom_topic": odom_topic,
+        "lidar_topic": lidar_topic,
+        "world_frame": world_frame,
+        "max_frames": max_frames,
     }
     summary = ingest_flow(
-        warehouse=root, logs=entries, options={k: v for k, v in options.items() if v is not None},
-        pose_method=pose_method, force=force,
+        warehouse=root,
+        logs=entries,
+        options={k: v for k, v in options.items() if v is not None},
+        pose_method=pose_method,
+        force=force,
     )
     _print_json(summary)
 
@@ -141,7 +159,8 @@ def _parse_sets(values: list[str] | None) -> dict[str, dict[str, Any]]:
         stage, dot, name = key.partition(".")
         if not sep or not dot or stage not in out:
             raise typer.BadParameter(
-                f"{item!r}: expected STAGE.PARAM=VALUE with STAGE one of {', '.join(out)}")
+                f"{item!r}: expected STAGE.PARAM=VALUE with STAGE one of {', '.join(out)}"
+            )
         try:
             value: Any = json.loads(raw)
         except json.JSONDecodeError:
@@ -152,7 +171,9 @@ def _parse_sets(values: list[str] | None) -> dict[str, dict[str, Any]]:
 
 @app.command()
 def run(
-    logs: Annotated[list[Path], typer.Argument(help="ROS1 .bag, ROS2 .db3/.mcap, or frame folders.")],
+    logs: Annotated[
+        list[Path], typer.Argument(help="ROS1 .bag, ROS2 .db3/.mcap, or frame folders.")
+    ],
     robot_id: Annotated[str | None, typer.Option(help="Robot that recorded the logs.")] = None,
     env_id: Annotated[str | None, typer.Option(help="Environment (home) the logs are of.")] = None,
     manifest: Annotated[
@@ -164,8 +185,11 @@ def run(
     ] = "auto",
     set_: Annotated[
         list[str] | None,
-        typer.Option("--set", help="Stage parameter, e.g. segment.min_segment_area_px=200 "
-                                   "(stages: segment, map, crops; repeatable)."),
+        typer.Option(
+            "--set",
+            help="Stage parameter, e.g. segment.min_segment_area_px=200 "
+            "(stages: segment, map, crops; repeatable).",
+        ),
     ] = None,
     force: Annotated[
         str | None, typer.Option(help="Recompute this stage and every later one.")
@@ -180,14 +204,18 @@ def run(
 
     sets = _parse_sets(set_)
     summary = run_flow(
-        warehouse=root, logs=resolve_logs(logs, manifest, robot_id, env_id),
-        options={"max_frames": max_frames} if max_frames else {}, pose_method=pose_method,
-        deblur=deblur, segment_params=sets["segment"], map_params=sets["map"],
-        crop_params=sets["crops"], force_from=force, seed=seed,
+        warehouse=root,
+        logs=resolve_logs(logs, manifest, robot_id, env_id),
+        options={"max_frames": max_frames} if max_frames else {},
+        pose_method=pose_method,
+        deblur=deblur,
+        segment_params=sets["segment"],
+        map_params=sets["map"],
+        crop_params=sets["crops"],
+        force_from=force,
+        seed=seed,
     )
     _print_json(summary)
-
-
 
 
 EnvOpt = Annotated[str | None, typer.Option(help="Environment (home); default home0.")]
@@ -202,8 +230,12 @@ def _env(env_id: str | None) -> str:
 
 @app.command()
 def nightly(
-    logs: Annotated[Path, typer.Option("--logs", help="Folder of robot logs (manifest.csv "
-                                                       "inside names robot/env ids).")],
+    logs: Annotated[
+        Path,
+        typer.Option(
+            "--logs", help="Folder of robot logs (manifest.csv inside names robot/env ids)."
+        ),
+    ],
     photos: Annotated[
         Path | None, typer.Option(help="Photo folder to register first (train/, query/).")
     ] = None,
@@ -230,9 +262,17 @@ def nightly(
 
     methods = tuple(train_method or ["crossia"])
     summary = nightly_flow(
-        warehouse=root, logs_dir=logs, photos_dir=photos, ground_truth=ground_truth,
-        links_csv=links, robot_id=robot_id, env_id=env_id, train_methods=methods,
-        evaluate_methods=("sift", "pretrained", *methods), deblur=deblur, force_from=force,
+        warehouse=root,
+        logs_dir=logs,
+        photos_dir=photos,
+        ground_truth=ground_truth,
+        links_csv=links,
+        robot_id=robot_id,
+        env_id=env_id,
+        train_methods=methods,
+        evaluate_methods=("sift", "pretrained", *methods),
+        deblur=deblur,
+        force_from=force,
         seed=seed,
     )
     _print_json(summary)
@@ -269,8 +309,16 @@ def locate(
     root = _prefect(write=False)
     from flows.learn import locate_flow
 
-    _print_json(locate_flow(warehouse=root, env_id=_env(env_id), photo=photo,
-                            model_version=model, deblur=deblur, top_k=top_k))
+    _print_json(
+        locate_flow(
+            warehouse=root,
+            env_id=_env(env_id),
+            photo=photo,
+            model_version=model,
+            deblur=deblur,
+            top_k=top_k,
+        )
+    )
 
 
 @app.command()
@@ -290,7 +338,9 @@ def benchmark(
 
 @photos_app.command("add")
 def photos_add(
-    folder: Annotated[Path, typer.Argument(help="Folder with train/<object>/ and query/<object>/.")],
+    folder: Annotated[
+        Path, typer.Argument(help="Folder with train/<object>/ and query/<object>/.")
+    ],
     env_id: EnvOpt = None,
 ) -> None:
     """Register user photos (EXIF-rotated, RGB, content-hashed, originals kept)."""
@@ -302,8 +352,9 @@ def photos_add(
 
 @app.command("import-crops")
 def import_crops(
-    folder: Annotated[Path, typer.Argument(help="DIR with robot/<instance>/, photos/train/, "
-                                                "photos/query/.")],
+    folder: Annotated[
+        Path, typer.Argument(help="DIR with robot/<instance>/, photos/train/, photos/query/.")
+    ],
     env_id: EnvOpt = None,
     force: Annotated[bool, typer.Option(help="Re-import even when unchanged.")] = False,
 ) -> None:
@@ -311,8 +362,7 @@ def import_crops(
     root = _prefect()
     from flows.learn import import_crops_flow
 
-    _print_json(import_crops_flow(warehouse=root, env_id=_env(env_id), folder=folder,
-                                  force=force))
+    _print_json(import_crops_flow(warehouse=root, env_id=_env(env_id), folder=folder, force=force))
 
 
 @app.command()
@@ -331,10 +381,20 @@ def train(
     root = _prefect()
     from flows.learn import train_flow
 
-    overrides = {k: v for k, v in {"epochs": epochs, "input_size": input_size}.items()
-                 if v is not None}
-    _print_json(train_flow(warehouse=root, env_id=_env(env_id), method=method, shots=shots,
-                           deblur=deblur, overrides=overrides, seed=seed))
+    overrides = {
+        k: v for k, v in {"epochs": epochs, "input_size": input_size}.items() if v is not None
+    }
+    _print_json(
+        train_flow(
+            warehouse=root,
+            env_id=_env(env_id),
+            method=method,
+            shots=shots,
+            deblur=deblur,
+            overrides=overrides,
+            seed=seed,
+        )
+    )
 
 
 @app.command()
@@ -347,8 +407,7 @@ def embed(
     root = _prefect()
     from flows.learn import embed_flow
 
-    _print_json(embed_flow(warehouse=root, env_id=_env(env_id), model_version=model,
-                           deblur=deblur))
+    _print_json(embed_flow(warehouse=root, env_id=_env(env_id), model_version=model, deblur=deblur))
 
 
 @app.command()
@@ -361,8 +420,11 @@ def evaluate(
     root = _prefect()
     from flows.learn import evaluate_flow
 
-    _print_json(evaluate_flow(warehouse=root, env_id=_env(env_id), deblur=deblur,
-                              sift_keypoints=sift_keypoints))
+    _print_json(
+        evaluate_flow(
+            warehouse=root, env_id=_env(env_id), deblur=deblur, sift_keypoints=sift_keypoints
+        )
+    )
 
 
 @bench_app.command("ingest")
@@ -394,8 +456,11 @@ def bench_map(
     """Map/crop quality on the demo world and pipeline frames/s on 7-Scenes."""
     from tasks.bench_map import run_bench_map
 
-    _print_json(run_bench_map(_data_root(data), frames, tuple(deblur or ["none", "classical",
-                                                                          "learned"]), world))
+    _print_json(
+        run_bench_map(
+            _data_root(data), frames, tuple(deblur or ["none", "classical", "learned"]), world
+        )
+    )
 
 
 @bench_app.command("eval")

@@ -25,8 +25,9 @@ def world_dir_for(warehouse: Path, seed: int, small: bool) -> Path:
 
 
 @task(name="demo-world", cache_policy=NO_CACHE)
-def ensure_world(out: Path, seed: int, small: bool, assets: Path | None,
-                 progress: bool) -> dict[str, Any]:
+def ensure_world(
+    out: Path, seed: int, small: bool, assets: Path | None, progress: bool
+) -> dict[str, Any]:
     """Generate the world unless a complete one with this seed is there (written aside, then
     renamed into place, so a killed generation leaves nothing half-made)."""
     marker = out / "world.json"
@@ -46,18 +47,37 @@ def ensure_world(out: Path, seed: int, small: bool, assets: Path | None,
 
 
 @flow(name="demo")
-def demo_flow(warehouse: Path, seed: int = 0, small: bool = False, assets: Path | None = None,
-              sift_keypoints: int = 300, progress: bool = True) -> dict[str, Any]:
+def demo_flow(
+    warehouse: Path,
+    seed: int = 0,
+    small: bool = False,
+    assets: Path | None = None,
+    sift_keypoints: int = 300,
+    progress: bool = True,
+) -> dict[str, Any]:
     world = world_dir_for(warehouse, seed, small)
     world.parent.mkdir(parents=True, exist_ok=True)
     made = ensure_world(world, seed, small, assets, progress)
     nightly = nightly_flow(
-        warehouse=warehouse, logs_dir=world, photos_dir=world / "photos", ground_truth=world,
-        robot_id=DEMO_ROBOT, env_id=DEMO_ENV, train_methods=("crossia",), shots=5,
-        evaluate_methods=("sift", "pretrained", "crossia"), sift_keypoints=sift_keypoints,
-        seed=seed, progress=progress,
+        warehouse=warehouse,
+        logs_dir=world,
+        photos_dir=world / "photos",
+        ground_truth=world,
+        robot_id=DEMO_ROBOT,
+        env_id=DEMO_ENV,
+        train_methods=("crossia",),
+        shots=5,
+        evaluate_methods=("sift", "pretrained", "crossia"),
+        sift_keypoints=sift_keypoints,
+        seed=seed,
+        progress=progress,
     )
     run_ids = [e["run_id"] for e in nightly["envs"][DEMO_ENV]["evaluations"]]
     rows = results_rows(warehouse, DEMO_ENV, run_ids)
-    return {"world": made, "report": nightly["envs"][DEMO_ENV]["report"],
-            "wall_s": nightly["wall_s"], "results": rows, "table": results_markdown(rows)}
+    return {
+        "world": made,
+        "report": nightly["envs"][DEMO_ENV]["report"],
+        "wall_s": nightly["wall_s"],
+        "results": rows,
+        "table": results_markdown(rows),
+    }

@@ -26,10 +26,12 @@ def ingest_flow(
     try:
         for entry in logs:
             ingested = ingest_task(warehouse, entry, options or {}, force, progress)
-            posed = poses_task(warehouse, entry, ingested["fingerprint"], pose_method,
-                               force, progress)
-            summaries.append({"log": str(entry.path), "log_id": entry.log_id,
-                              "ingest": ingested, "poses": posed})
+            posed = poses_task(
+                warehouse, entry, ingested["fingerprint"], pose_method, force, progress
+            )
+            summaries.append(
+                {"log": str(entry.path), "log_id": entry.log_id, "ingest": ingested, "poses": posed}
+            )
     finally:
         refresh_catalog(warehouse)
     return summaries

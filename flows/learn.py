@@ -30,8 +30,9 @@ def photos_flow(warehouse: Path, env_id: str, folder: Path) -> dict[str, Any]:
 
 
 @flow(name="import-crops")
-def import_crops_flow(warehouse: Path, env_id: str, folder: Path, force: bool = False
-                      ) -> dict[str, Any]:
+def import_crops_flow(
+    warehouse: Path, env_id: str, folder: Path, force: bool = False
+) -> dict[str, Any]:
     try:
         return import_crops_task(warehouse, env_id, folder, force)
     finally:
@@ -39,20 +40,31 @@ def import_crops_flow(warehouse: Path, env_id: str, folder: Path, force: bool = 
 
 
 @flow(name="train")
-def train_flow(warehouse: Path, env_id: str, method: str = "crossia", shots: int | None = None,
-               deblur: str = "none", overrides: dict[str, Any] | None = None, seed: int = 0,
-               progress: bool = True) -> dict[str, Any]:
+def train_flow(
+    warehouse: Path,
+    env_id: str,
+    method: str = "crossia",
+    shots: int | None = None,
+    deblur: str = "none",
+    overrides: dict[str, Any] | None = None,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict[str, Any]:
     try:
-        return train_task(warehouse, env_id, method, shots, deblur, overrides or {}, seed,
-                          progress)
+        return train_task(warehouse, env_id, method, shots, deblur, overrides or {}, seed, progress)
     finally:
         refresh_catalog(warehouse)
 
 
 @flow(name="embed")
-def embed_flow(warehouse: Path, env_id: str, model_version: str = PRETRAINED,
-               deblur: str = "none", force: bool = False, progress: bool = True
-               ) -> dict[str, Any]:
+def embed_flow(
+    warehouse: Path,
+    env_id: str,
+    model_version: str = PRETRAINED,
+    deblur: str = "none",
+    force: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
     try:
         return embed_task(warehouse, env_id, model_version, deblur, force, progress)
     finally:
@@ -60,11 +72,15 @@ def embed_flow(warehouse: Path, env_id: str, model_version: str = PRETRAINED,
 
 
 @flow(name="evaluate")
-def evaluate_flow(warehouse: Path, env_id: str, deblur: str = "none",
-                  methods: tuple[str, ...] = ("sift", "pretrained", "simview", "crossia",
-                                              "crossia_dann"),
-                  sift_keypoints: int = SIFT_KEYPOINTS, force: bool = False,
-                  progress: bool = True) -> list[dict[str, Any]]:
+def evaluate_flow(
+    warehouse: Path,
+    env_id: str,
+    deblur: str = "none",
+    methods: tuple[str, ...] = ("sift", "pretrained", "simview", "crossia", "crossia_dann"),
+    sift_keypoints: int = SIFT_KEYPOINTS,
+    force: bool = False,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
     """SIFT matching, the pretrained encoder and the newest model of each trained method."""
     results = []
     try:
@@ -72,8 +88,19 @@ def evaluate_flow(warehouse: Path, env_id: str, deblur: str = "none",
         trained = newest_models(warehouse, env_id, map_version)
         for method in methods:
             if method == "sift":
-                results.append(evaluate_task(warehouse, env_id, "sift", None, None, deblur,
-                                             sift_keypoints, force, progress))
+                results.append(
+                    evaluate_task(
+                        warehouse,
+                        env_id,
+                        "sift",
+                        None,
+                        None,
+                        deblur,
+                        sift_keypoints,
+                        force,
+                        progress,
+                    )
+                )
                 continue
             if method == "pretrained":
                 version, shots = PRETRAINED, None
@@ -84,16 +111,32 @@ def evaluate_flow(warehouse: Path, env_id: str, deblur: str = "none",
                 results.append({"method": method, "skipped": "no model trained on this map"})
                 continue
             embed_task(warehouse, env_id, version, deblur, False, progress)
-            results.append(evaluate_task(warehouse, env_id, method, version,
-                                         shots if isinstance(shots, int) else None, deblur,
-                                         sift_keypoints, force, progress))
+            results.append(
+                evaluate_task(
+                    warehouse,
+                    env_id,
+                    method,
+                    version,
+                    shots if isinstance(shots, int) else None,
+                    deblur,
+                    sift_keypoints,
+                    force,
+                    progress,
+                )
+            )
     finally:
         refresh_catalog(warehouse)
     return results
 
 
 @flow(name="locate")
-def locate_flow(warehouse: Path, env_id: str, photo: Path, model_version: str | None = None,
-                deblur: str = "none", top_k: int = 5) -> dict[str, Any]:
+def locate_flow(
+    warehouse: Path,
+    env_id: str,
+    photo: Path,
+    model_version: str | None = None,
+    deblur: str = "none",
+    top_k: int = 5,
+) -> dict[str, Any]:
     """Best instances for a query photo and a navigation goal, or "not in the map"."""
     return locate_task(warehouse, env_id, photo, model_version, deblur, top_k)

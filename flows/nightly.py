@@ -62,12 +62,30 @@ def nightly_flow(
         raise FileNotFoundError(f"no robot logs found in {logs_dir}")
     summary: dict[str, Any] = {"logs": [str(e.path) for e in logs], "envs": {}}
     try:
-        summary["run"] = run_flow(warehouse=warehouse, logs=logs, deblur=deblur,
-                                  force_from=force_from, seed=seed, progress=progress)
+        summary["run"] = run_flow(
+            warehouse=warehouse,
+            logs=logs,
+            deblur=deblur,
+            force_from=force_from,
+            seed=seed,
+            progress=progress,
+        )
         for env in sorted({e.env_id for e in logs}):
             summary["envs"][env] = _learn_env(
-                warehouse, env, photos_dir, ground_truth, links_csv, train_methods, shots,
-                evaluate_methods, deblur, force_from, sift_keypoints, seed, progress)
+                warehouse,
+                env,
+                photos_dir,
+                ground_truth,
+                links_csv,
+                train_methods,
+                shots,
+                evaluate_methods,
+                deblur,
+                force_from,
+                sift_keypoints,
+                seed,
+                progress,
+            )
     finally:
         refresh_catalog(warehouse)
     summary["wall_s"] = round(time.time() - started, 1)
@@ -76,31 +94,56 @@ def nightly_flow(
 
 
 def _learn_env(
-    warehouse: Path, env: str, photos_dir: Path | None, ground_truth: Path | None,
-    links_csv: Path | None, train_methods: tuple[str, ...], shots: int | None,
-    evaluate_methods: tuple[str, ...], deblur: str, force_from: str | None,
-    sift_keypoints: int, seed: int, progress: bool,
+    warehouse: Path,
+    env: str,
+    photos_dir: Path | None,
+    ground_truth: Path | None,
+    links_csv: Path | None,
+    train_methods: tuple[str, ...],
+    shots: int | None,
+    evaluate_methods: tuple[str, ...],
+    deblur: str,
+    force_from: str | None,
+    sift_keypoints: int,
+    seed: int,
+    progress: bool,
 ) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if photos_dir is not None:
         out["photos"] = photos_add_task(warehouse, env, photos_dir)
     out["links"] = link_photos_task(warehouse, env, deblur, ground_truth, links_csv)
     force = force_from in ("train", "embed", "evaluate")
-    models = {m: train_task(warehouse, env, m, shots, deblur, {}, seed, progress)
-              for m in train_methods}
+    models = {
+        m: train_task(warehouse, env, m, shots, deblur, {}, seed, progress) for m in train_methods
+    }
     out["models"] = models
     evals = []
     for method in evaluate_methods:
         if method == "sift":
-            evals.append(evaluate_task(warehouse, env, "sift", None, None, deblur,
-                                       sift_keypoints, force, progress))
+            evals.append(
+                evaluate_task(
+                    warehouse, env, "sift", None, None, deblur, sift_keypoints, force, progress
+                )
+            )
             continue
         trained = models.get(method, {})
         version = PRETRAINED if method == "pretrained" else trained["model_version"]
         embed_task(warehouse, env, version, deblur, force, progress)
-        evals.append(evaluate_task(warehouse, env, method, version, trained.get("shots"),
-                                   deblur, sift_keypoints, force, progress))
+        evals.append(
+            evaluate_task(
+                warehouse,
+                env,
+                method,
+                version,
+                trained.get("shots"),
+                deblur,
+                sift_keypoints,
+                force,
+                progress,
+            )
+        )
     out["evaluations"] = evals
-    out["report"] = report_task(warehouse, env, [e["run_id"] for e in evals],
-                                ground_truth=ground_truth)
+    out["report"] = report_task(
+        warehouse, env, [e["run_id"] for e in evals], ground_truth=ground_truth
+    )
     return out

@@ -17,15 +17,14 @@ from tasks.warehouse.catalog import refresh_catalog
 from tasks.warehouse.store import read_table
 
 
-def photos_changed(root: Path, env_id: str, method: str = "crossia", deblur: str = "none"
-                   ) -> bool:
+def photos_changed(root: Path, env_id: str, method: str = "crossia", deblur: str = "none") -> bool:
     """True when the linked objects' photos differ from those the newest model trained on."""
     map_version = current_map_version(root, env_id, deblur)
     newest = newest_models(root, env_id, map_version).get(method)
     if newest is None:
         return True
     used = json.loads(str(newest["input_fingerprints_json"])).get("photos")
-    return used != linked_photos_fingerprint(root, env_id, map_version)
+    return bool(used != linked_photos_fingerprint(root, env_id, map_version))
 
 
 def environments(root: Path) -> list[str]:
@@ -34,9 +33,15 @@ def environments(root: Path) -> list[str]:
 
 
 @flow(name="retrain-on-new-photos")
-def retrain_flow(warehouse: Path, env_ids: list[str] | None = None, method: str = "crossia",
-                 shots: int | None = None, deblur: str = "none", seed: int = 0,
-                 progress: bool = False) -> dict[str, Any]:
+def retrain_flow(
+    warehouse: Path,
+    env_ids: list[str] | None = None,
+    method: str = "crossia",
+    shots: int | None = None,
+    deblur: str = "none",
+    seed: int = 0,
+    progress: bool = False,
+) -> dict[str, Any]:
     """For each environment whose photos changed: train, embed, evaluate. Quiet otherwise."""
     out: dict[str, Any] = {}
     try:
@@ -46,8 +51,17 @@ def retrain_flow(warehouse: Path, env_ids: list[str] | None = None, method: str 
                 continue
             model = train_task(warehouse, env, method, shots, deblur, {}, seed, progress)
             embed_task(warehouse, env, model["model_version"], deblur, False, progress)
-            ev = evaluate_task(warehouse, env, method, model["model_version"], model["shots"],
-                               deblur, 0, False, progress)
+            ev = evaluate_task(
+                warehouse,
+                env,
+                method,
+                model["model_version"],
+                model["shots"],
+                deblur,
+                0,
+                False,
+                progress,
+            )
             out[env] = {"retrained": True, "model": model, "evaluation": ev}
     finally:
         refresh_catalog(warehouse)

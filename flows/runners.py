@@ -7,8 +7,9 @@ from typing import Any, Literal
 RunnerKind = Literal["threads", "dask"]
 
 
-def make_task_runner(kind: RunnerKind = "threads", dask_address: str | None = None,
-                     workers: int | None = None) -> Any:
+def make_task_runner(
+    kind: RunnerKind = "threads", dask_address: str | None = None, workers: int | None = None
+) -> Any:
     """``threads``: a local pool (per-log work overlaps I/O and GIL-free numpy/OpenCV).
 
     ``dask``: prefect-dask's DaskTaskRunner, on an existing scheduler (``dask_address``) or, when
@@ -19,10 +20,16 @@ def make_task_runner(kind: RunnerKind = "threads", dask_address: str | None = No
 
         return ThreadPoolTaskRunner(max_workers=workers or 2)
     if kind == "dask":
-        from prefect_dask import DaskTaskRunner
+        from prefect_dask.task_runners import DaskTaskRunner
 
         if dask_address:
             return DaskTaskRunner(address=dask_address)
-        return DaskTaskRunner(cluster_kwargs={"n_workers": workers or 2, "threads_per_worker": 1,
-                                              "processes": True, "dashboard_address": None})
+        return DaskTaskRunner(
+            cluster_kwargs={
+                "n_workers": workers or 2,
+                "threads_per_worker": 1,
+                "processes": True,
+                "dashboard_address": None,
+            }
+        )
     raise ValueError(f"unknown runner {kind!r}: use 'threads' or 'dask'")

@@ -18,17 +18,24 @@ def main() -> None:
     root = warehouse_root(args.warehouse)
     configure_prefect(root)
     from prefect import serve
+    from prefect.deployments.runner import RunnerDeployment
 
     from flows.nightly import nightly_flow
     from flows.retrain import retrain_flow
 
-    serve(
-        nightly_flow.to_deployment(name="nightly", cron=args.nightly_cron,
-                                   parameters={"warehouse": str(root),
-                                               "logs_dir": str(args.logs)}),
-        retrain_flow.to_deployment(name="retrain-on-new-photos", interval=args.retrain_every_s,
-                                   parameters={"warehouse": str(root)}),
-    )
+    deployments = [
+        nightly_flow.to_deployment(
+            name="nightly",
+            cron=args.nightly_cron,
+            parameters={"warehouse": str(root), "logs_dir": str(args.logs)},
+        ),
+        retrain_flow.to_deployment(
+            name="retrain-on-new-photos",
+            interval=args.retrain_every_s,
+            parameters={"warehouse": str(root)},
+        ),
+    ]
+    serve(*[d for d in deployments if isinstance(d, RunnerDeployment)])
 
 
 if __name__ == "__main__":

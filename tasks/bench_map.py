@@ -28,52 +28,92 @@ def _timed(fn: Any, *args: Any) -> tuple[Any, float]:
     return out, time.perf_counter() - t0
 
 
-def run_pipeline_timed(warehouse: Path, entry: LogEntry, deblur: str, seed: int = 0
-                       ) -> dict[str, Any]:
+def run_pipeline_timed(
+    warehouse: Path, entry: LogEntry, deblur: str, seed: int = 0
+) -> dict[str, Any]:
     """Every stage of `bridgenav run` on one log, with each stage's wall time."""
     times: dict[str, float] = {}
     ing, times["ingest"] = _timed(ingest_task.fn, warehouse, entry, {}, False, False)
-    pos, times["poses"] = _timed(poses_task.fn, warehouse, entry, ing["fingerprint"], "auto",
-                                 False, False)
+    pos, times["poses"] = _timed(
+        poses_task.fn, warehouse, entry, ing["fingerprint"], "auto", False, False
+    )
     base = {"frames": ing["fingerprint"], "poses": pos["fingerprint"]}
     model = None
     if deblur == "learned":
         model, times["train_deblur"] = _timed(
-            train_deblur_task.fn, warehouse, entry.env_id, [entry],
-            {entry.log_id: ing["fingerprint"]}, seed, False)
+            train_deblur_task.fn,
+            warehouse,
+            entry.env_id,
+            [entry],
+            {entry.log_id: ing["fingerprint"]},
+            seed,
+            False,
+        )
     if deblur != "none":
-        deb, times["deblur"] = _timed(deblur_task.fn, warehouse, entry, base["frames"], deblur,
-                                      model, False, False)
+        deb, times["deblur"] = _timed(
+            deblur_task.fn, warehouse, entry, base["frames"], deblur, model, False, False
+        )
         base["deblurred"] = deb["fingerprint"]
-    seg, times["segment"] = _timed(segment_task.fn, warehouse, entry, base, deblur, {}, False,
-                                   False)
-    built, times["map"] = _timed(map_task.fn, warehouse, entry.env_id, [entry],
-                                 {entry.log_id: seg["fingerprint"] + ":" + base["poses"]},
-                                 deblur, {}, False, False)
-    crops, times["crops"] = _timed(crops_task.fn, warehouse, entry,
-                                   {**base, "map": built["fingerprint"]}, deblur,
-                                   built["map_version"], {}, {}, False, False)
-    n = ing["rows"]
+    seg, times["segment"] = _timed(
+        segment_task.fn, warehouse, entry, base, deblur, {}, False, False
+    )
+    built, times["map"] = _timed(
+        map_task.fn,
+        warehouse,
+        entry.env_id,
+        [entry],
+        {entry.log_id: seg["fingerprint"] + ":" + base["poses"]},
+        deblur,
+        {},
+        False,
+        False,
+    )
+    crops, times["crops"] = _timed(
+        crops_task.fn,
+        warehouse,
+        entry,
+        {**base, "map": built["fingerprint"]},
+        deblur,
+        built["map_version"],
+        {},
+        {},
+        False,
+        False,
+    )
+    n = int(ing.get("n_frames") or 0) or _frame_count(warehouse, entry)
     pipeline_s = sum(v for k, v in times.items() if k != "train_deblur")
     return {
-        "frames": n, "wall_s": round(pipeline_s, 2),
+        "frames": n,
+        "wall_s": round(pipeline_s, 2),
         "frames_per_s": round(n / pipeline_s, 1) if pipeline_s else None,
         "stage_s": {k: round(v, 2) for k, v in times.items()},
-        "stage_share": {k: round(v / pipeline_s, 3) for k, v in times.items()
-                        if k != "train_deblur"},
-        "instances": built.get("instances"), "crops": crops["rows"],
+        "stage_share": {
+            k: round(v / pipeline_s, 3) for k, v in times.items() if k != "train_deblur"
+        },
+        "instances": built.get("instances"),
+        "crops": crops["rows"],
     }
 
 
-def bench_map_speed(data_root: Path, n_frames: int = 600,
-                    deblur_options: tuple[str, ...] = ("none", "classical", "learned"),
-                    ) -> dict[str, Any]:
+def _frame_count(warehouse: Path, entry: LogEntry) -> int:
+    from tasks.warehouse.store import read_partition
+
+    values = {"env_id": entry.env_id, "log_id": entry.log_id}
+    return int(read_partition(warehouse, "poses", values).num_rows)
+
+
+def bench_map_speed(
+    data_root: Path,
+    n_frames: int = 600,
+    deblur_options: tuple[str, ...] = ("none", "classical", "learned"),
+) -> dict[str, Any]:
     """7-Scenes as a compressed ROS1 bag with TF (as robots record it), raw to crops."""
     src = data_root / "sevenscenes-redkitchen"
     out: dict[str, Any] = {"log": f"7-Scenes redkitchen, {n_frames} frames, ros1 compressed + tf"}
     with tempfile.TemporaryDirectory(prefix="bridgenav-bench-map-") as tmp:
-        bag = sevenscenes_to_log(src, Path(tmp) / "kitchen.bag", "ros1", with_tf=True,
-                                 n_frames=n_frames, compressed=True)
+        bag = sevenscenes_to_log(
+            src, Path(tmp) / "kitchen.bag", "ros1", with_tf=True, n_frames=n_frames, compressed=True
+        )
         for deblur in deblur_options:
             wh = Path(tmp) / f"wh-{deblur}"
             entry = LogEntry(bag, "bench", "kitchen", "kitchen")
@@ -103,19 +143,33 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
     frames_per_target = {}
     for name in truth.targets:
         inst = instance_of.get(by_name[name])
-        rows = [] if inst is None else [
-            f for f, i in zip(crops["frame_idx"].to_pylist(), crops["instance_id"].to_pylist(),
-                              strict=True) if i == inst]
+        rows = (
+            []
+            if inst is None
+            else [
+                f
+                for f, i in zip(
+                    crops["frame_idx"].to_pylist(), crops["instance_id"].to_pylist(), strict=True
+                )
+                if i == inst
+            ]
+        )
         frames_per_target[name] = len(set(rows))
     return {
         "instances": {k: matched[k] for k in ("precision", "recall", "mean_iou")}
-        | {"n_map_instances": matched["n_instances"], "n_gt_objects": matched["n_objects"],
-           "rule": "objects above 5 cm, one-to-one voxel IoU matching"},
-        "crops": {"n_crops": crops.num_rows, "n_frames": timing["frames"],
-                  "label_accuracy": labels["accuracy"],
-                  "instances_with_crops": len(set(crops["instance_id"].to_pylist())),
-                  "target_crop_frames": frames_per_target,
-                  "targets_with_crops": sum(1 for v in frames_per_target.values() if v > 0)},
+        | {
+            "n_map_instances": matched["n_instances"],
+            "n_gt_objects": matched["n_objects"],
+            "rule": "objects above 5 cm, one-to-one voxel IoU matching",
+        },
+        "crops": {
+            "n_crops": crops.num_rows,
+            "n_frames": timing["frames"],
+            "label_accuracy": labels["accuracy"],
+            "instances_with_crops": len(set(crops["instance_id"].to_pylist())),
+            "target_crop_frames": frames_per_target,
+            "targets_with_crops": sum(1 for v in frames_per_target.values() if v > 0),
+        },
         "timing": timing,
     }
 
@@ -129,8 +183,9 @@ def _stage_partitions(root: Path, stage: str) -> list[dict[str, Any]]:
     return [json.loads(p) for p in runs["partition_json"].to_pylist()]
 
 
-def run_bench_map(data_root: Path, n_frames: int, deblur_options: tuple[str, ...],
-                  world: Path | None) -> dict[str, Any]:
+def run_bench_map(
+    data_root: Path, n_frames: int, deblur_options: tuple[str, ...], world: Path | None
+) -> dict[str, Any]:
     from tasks.world.generate import generate_world
 
     out: dict[str, Any] = {"speed_7scenes": bench_map_speed(data_root, n_frames, deblur_options)}

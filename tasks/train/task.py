@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from prefect import task
@@ -15,7 +15,7 @@ from tasks.datasets import EnvData, load_env_data
 from tasks.frame_codec import decode_rgb
 from tasks.registry import ModelRecord, find_model, register_model
 from tasks.stage_specs import TRAIN
-from tasks.train import TrainConfig, TrainData, train_encoder
+from tasks.train import InstanceId, Method, TrainConfig, TrainData, train_encoder
 from tasks.warehouse.stages import StageKey, StageOutcome, record_stage_run, stage_fingerprint
 
 
@@ -24,9 +24,12 @@ def train_data(data: EnvData, shots: int | None, with_photos: bool) -> TrainData
     crop_ids = np.asarray(data.crops["instance_id"].to_numpy(), dtype=np.int64)
     photos_t = data.photo_split("train", shots)
     photos = [decode_rgb(b) for b in photos_t["image_jpeg"].to_pylist()] if with_photos else []
-    photo_ids = [data.links[n] for n in photos_t["object_name"].to_pylist()] if with_photos else []
-    return TrainData(crops=crops, crop_instances=crop_ids.tolist(), photos=photos,
-                     photo_instances=photo_ids)
+    photo_ids: list[InstanceId] = (
+        [data.links[n] for n in photos_t["object_name"].to_pylist()] if with_photos else []
+    )
+    return TrainData(
+        crops=crops, crop_instances=crop_ids.tolist(), photos=photos, photo_instances=photo_ids
+    )
 
 
 def model_version_for(method: str, shots: int | None, fingerprint: str) -> str:
@@ -34,34 +37,62 @@ def model_version_for(method: str, shots: int | None, fingerprint: str) -> str:
 
 
 @task(name="train-encoder", cache_policy=NO_CACHE)
-def train_task(warehouse: Path, env_id: str, method: str, shots: int | None, deblur: str,
-               overrides: dict[str, Any], seed: int, progress: bool) -> dict[str, Any]:
+def train_task(
+    warehouse: Path,
+    env_id: str,
+    method: str,
+    shots: int | None,
+    deblur: str,
+    overrides: dict[str, Any],
+    seed: int,
+    progress: bool,
+) -> dict[str, Any]:
     """The model version for this data and config; trained only if not yet registered."""
     started = time.time_ns()
     data = load_env_data(warehouse, env_id, deblur)
     per_object = data.photo_split("train", shots)["object_name"].value_counts().to_pylist()
     shots_used = max((int(c["counts"]) for c in per_object), default=0)
-    config = TrainConfig(method=method, shots=shots_used, seed=seed,  # type: ignore[arg-type]
-                         **overrides)
+    config = TrainConfig(method=cast(Method, method), shots=shots_used, seed=seed, **overrides)
     params = {**config.model_dump(mode="json"), "shots": shots, "deblur": deblur}
     inputs = data.fingerprints()
     fp = stage_fingerprint(TRAIN, inputs, params, seed)
     version = model_version_for(method, shots, fp)
     cached = find_model(warehouse, env_id, version) is not None
-    detail: dict[str, Any] = {"model_version": version, "map_version": data.map_version,
-                              "link_source": data.link_source, "shots": shots_used}
+    detail: dict[str, Any] = {
+        "model_version": version,
+        "map_version": data.map_version,
+        "link_source": data.link_source,
+        "shots": shots_used,
+    }
     if not cached:
-        result = train_encoder(train_data(data, shots, method != "simview"), config,
-                               progress=progress)
-        register_model(warehouse, ModelRecord(
-            env_id=env_id, model_version=version, method=method, shots=shots,
-            backbone=config.backbone, hyperparams=params, seed=seed,
-            input_fingerprints={**inputs, "map_version": data.map_version},
-            curve=[asdict(e) for e in result.curve],
-            wall_s=result.wall_s,
-        ), result.state_dict)
+        result = train_encoder(
+            train_data(data, shots, method != "simview"), config, progress=progress
+        )
+        register_model(
+            warehouse,
+            ModelRecord(
+                env_id=env_id,
+                model_version=version,
+                method=method,
+                shots=shots,
+                backbone=config.backbone,
+                hyperparams=params,
+                seed=seed,
+                input_fingerprints={**inputs, "map_version": data.map_version},
+                curve=[asdict(e) for e in result.curve],
+                wall_s=result.wall_s,
+            ),
+            result.state_dict,
+        )
         detail.update(wall_s=round(result.wall_s, 1), images_per_s=result.images_per_s)
-    record_stage_run(warehouse, StageKey(env_id), StageOutcome("train", fp, cached, 1, 0, detail),
-                     params, inputs, seed, started, partition={"env_id": env_id,
-                                                               "model_version": version})
+    record_stage_run(
+        warehouse,
+        StageKey(env_id),
+        StageOutcome("train", fp, cached, 1, 0, detail),
+        params,
+        inputs,
+        seed,
+        started,
+        partition={"env_id": env_id, "model_version": version},
+    )
     return {"cached": cached, **detail}

@@ -1,0 +1,77 @@
+"""`bridgenav run` on a real 7-Scenes log: raw to crops, cached stage by stage."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from flows.run import forced, run_flow
+from tasks.logs.fixtures import sevenscenes_to_log
+from tasks.logs.manifest import LogEntry
+from tasks.warehouse.catalog import connect
+
+from conftest import require_data
+
+STAGES = ("ingest", "poses", "segment", "crops")
+
+
+@pytest.fixture(scope="module")
+def kitchen_log(tmp_path_factory: pytest.TempPathFactory) -> LogEntry:
+    src = require_data("sevenscenes-redkitchen")
+    out = tmp_path_factory.mktemp("log") / "kitchen.bag"
+    sevenscenes_to_log(src, out, "ros1", with_tf=True, n_frames=45, compressed=True)
+    return LogEntry(out, "robot1", "kitchen", "kitchen")
+
+
+def _cached(summary: dict[str, object]) -> dict[str, bool]:
+    log = summary["logs"]["kitchen"]  # type: ignore[index]
+    out = {s: bool(log[s]["cached"]) for s in STAGES}
+    out["map"] = bool(summary["maps"]["kitchen"]["cached"])  # type: ignore[index]
+    return out
+
+
+def test_run_caches_every_stage_and_reruns_only_downstream_of_a_change(
+    kitchen_log: LogEntry, tmp_path: Path
+) -> None:
+    first = run_flow(warehouse=tmp_path, logs=[kitchen_log], progress=False)
+    assert not any(_cached(first).values())
+    crops = first["logs"]["kitchen"]["crops"]["rows"]
+    assert crops > 0 and first["maps"]["kitchen"]["instances"] > 0
+
+    again = run_flow(warehouse=tmp_path, logs=[kitchen_log], progress=False)
+    assert all(_cached(again).values())
+
+    changed = run_flow(
+        warehouse=tmp_path,
+        logs=[kitchen_log],
+        segment_params={"min_segment_area_px": 400},
+        progress=False,
+    )
+    assert _cached(changed) == {
+        "ingest": True, "poses": True, "segment": False, "map": False, "crops": False,
+    }
+    assert changed["maps"]["kitchen"]["map_version"] != first["maps"]["kitchen"]["map_version"]
+
+    con = connect(tmp_path)
+    try:
+        n_frames = con.execute("SELECT count(*) FROM frames").fetchone()
+        by_source = con.execute("SELECT DISTINCT source FROM poses").fetchall()
+        statuses = con.execute(
+            "SELECT stage, count(*) FILTER (WHERE status = 'done') FROM stage_runs GROUP BY 1"
+        ).fetchall()
+    finally:
+        con.close()
+    assert n_frames == (45,)
+    assert by_source == [("odometry",)] or by_source == [("tf",)]
+    done = dict(statuses)
+    assert done["ingest"] == 1 and done["poses"] == 1 and done["segment"] == 2
+
+
+def test_force_recomputes_a_stage_and_everything_after_it() -> None:
+    assert [forced(s, "segment") for s in ("ingest", "poses", "segment", "map", "crops")] == [
+        False, False, True, True, True,
+    ]
+    assert not forced("crops", None)
+    with pytest.raises(ValueError, match="unknown stage"):
+        forced("map", "segmentation")
