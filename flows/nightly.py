@@ -112,6 +112,9 @@ def _learn_env(
     if photos_dir is not None:
         out["photos"] = photos_add_task(warehouse, env, photos_dir)
     out["links"] = link_photos_task(warehouse, env, deblur, ground_truth, links_csv)
+    if not out["links"]["linked"]:
+        out["skipped"] = "no photographed object is linked to a map instance yet"
+        return out
     force = force_from in ("train", "embed", "evaluate")
     models = {
         m: train_task(warehouse, env, m, shots, deblur, {}, seed, progress) for m in train_methods

@@ -5,13 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from conftest import require_data
 
 from flows.run import forced, run_flow
 from tasks.logs.fixtures import sevenscenes_to_log
 from tasks.logs.manifest import LogEntry
 from tasks.warehouse.catalog import connect
-
-from conftest import require_data
 
 STAGES = ("ingest", "poses", "segment", "crops")
 
@@ -49,7 +48,11 @@ def test_run_caches_every_stage_and_reruns_only_downstream_of_a_change(
         progress=False,
     )
     assert _cached(changed) == {
-        "ingest": True, "poses": True, "segment": False, "map": False, "crops": False,
+        "ingest": True,
+        "poses": True,
+        "segment": False,
+        "map": False,
+        "crops": False,
     }
     assert changed["maps"]["kitchen"]["map_version"] != first["maps"]["kitchen"]["map_version"]
 
@@ -70,7 +73,11 @@ def test_run_caches_every_stage_and_reruns_only_downstream_of_a_change(
 
 def test_force_recomputes_a_stage_and_everything_after_it() -> None:
     assert [forced(s, "segment") for s in ("ingest", "poses", "segment", "map", "crops")] == [
-        False, False, True, True, True,
+        False,
+        False,
+        True,
+        True,
+        True,
     ]
     assert not forced("crops", None)
     with pytest.raises(ValueError, match="unknown stage"):

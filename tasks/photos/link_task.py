@@ -42,13 +42,15 @@ from tasks.warehouse.store import (
 RETRIEVAL_MARGIN = 0.05
 
 
-def retrieval_links(warehouse: Path, env_id: str, map_version: str,
-                    margin: float) -> tuple[list[Link], dict[str, float]]:
+def retrieval_links(
+    warehouse: Path, env_id: str, map_version: str, margin: float
+) -> tuple[list[Link], dict[str, float]]:
     """Pretrained-encoder links: objects whose best instance does not stand out stay unlinked."""
     photos = read_table(warehouse, "photos", filters=[("env_id", "=", env_id)])
     photos = photos.filter(pc.equal(photos["split"], "train"))
-    crops = read_table(warehouse, "crops", filters=[("env_id", "=", env_id),
-                                                    ("map_version", "=", map_version)])
+    crops = read_table(
+        warehouse, "crops", filters=[("env_id", "=", env_id), ("map_version", "=", map_version)]
+    )
     if photos.num_rows == 0 or crops.num_rows == 0:
         return [], {}
     encoder = build_encoder("efficientnet_lite0")
@@ -57,36 +59,47 @@ def retrieval_links(warehouse: Path, env_id: str, map_version: str,
     vecs = embed_images(encoder, imgs + crop_imgs, size=PRETRAINED_SIZE)
     names = photos["object_name"].to_pylist()
     per_object = {n: vecs[[i for i, m in enumerate(names) if m == n]] for n in sorted(set(names))}
-    linked = link_by_retrieval(per_object, vecs[len(imgs):],
-                               np.asarray(crops["instance_id"].to_numpy()), margin)
+    linked = link_by_retrieval(
+        per_object, vecs[len(imgs) :], np.asarray(crops["instance_id"].to_numpy()), margin
+    )
     return linked.links, linked.unlinked
 
 
 @task(name="link-photos", cache_policy=NO_CACHE)
-def link_photos_task(warehouse: Path, env_id: str, deblur: str, ground_truth: Path | None,
-                     overrides: Path | None, margin: float = RETRIEVAL_MARGIN) -> dict[str, Any]:
+def link_photos_task(
+    warehouse: Path,
+    env_id: str,
+    deblur: str,
+    ground_truth: Path | None,
+    overrides: Path | None,
+    margin: float = RETRIEVAL_MARGIN,
+) -> dict[str, Any]:
     """Ground truth of the demo world when given (benchmark mode), else pretrained retrieval;
     a CSV of manual links overrides either."""
     started = time.time_ns()
     map_version = current_map_version(warehouse, env_id, deblur)
-    photos = read_table(warehouse, "photos", filters=[("env_id", "=", env_id)],
-                        columns=["fingerprint"])
+    photos = read_table(
+        warehouse, "photos", filters=[("env_id", "=", env_id)], columns=["fingerprint"]
+    )
     inputs = {
-        "map": map_version, "margin": margin,
+        "map": map_version,
+        "margin": margin,
         "photos": sorted(set(photos["fingerprint"].to_pylist())),
         "truth": fingerprint_file(ground_truth / "gt" / "objects.json") if ground_truth else None,
         "overrides": fingerprint_file(overrides) if overrides else None,
     }
     input_fp = fingerprint_json(inputs)
     values = {"env_id": env_id, "map_version": map_version}
-    if (last_run_fingerprint(warehouse, env_id, "link") == input_fp
-            and partition_fingerprint(warehouse, "photo_links", values) is not None):
-        return {"map_version": map_version, "cached": True}
+    if (
+        last_run_fingerprint(warehouse, env_id, "link") == input_fp
+        and partition_fingerprint(warehouse, "photo_links", values) is not None
+    ):
+        linked = read_partition(warehouse, "photo_links", values).num_rows
+        return {"map_version": map_version, "cached": True, "linked": linked}
     unlinked: dict[str, float] = {}
     if ground_truth is not None:
         truth = WorldTruth(ground_truth)
-        voxels = read_partition(warehouse, "voxels", {"env_id": env_id,
-                                                      "map_version": map_version})
+        voxels = read_partition(warehouse, "voxels", {"env_id": env_id, "map_version": map_version})
         poses = read_table(warehouse, "poses", filters=[("env_id", "=", env_id)])
         matched = match_map(truth, voxels, poses)
         links = link_by_ground_truth(links_from_truth(truth, matched["object_of_instance"]))
@@ -96,12 +109,25 @@ def link_photos_task(warehouse: Path, env_id: str, deblur: str, ground_truth: Pa
     if overrides is not None:
         links = apply_overrides(links, read_link_overrides(overrides))
     fp = fingerprint_json([(lk.object_name, lk.instance_id, lk.link_source) for lk in links])
-    write_partition(warehouse, "photo_links", links_table(links, env_id, map_version, fp), fp,
-                    values=values)
+    write_partition(
+        warehouse, "photo_links", links_table(links, env_id, map_version, fp), fp, values=values
+    )
     sources = sorted({lk.link_source for lk in links})
-    detail = {"map_version": map_version, "linked": len(links), "unlinked": sorted(unlinked),
-              "link_source": sources, "cached": False}
-    record_stage_run(warehouse, StageKey(env_id), StageOutcome("link", input_fp, False,
-                     len(links), 0, detail), {"deblur": deblur, "margin": margin},
-                     {"inputs": input_fp}, None, started, partition=values)
+    detail = {
+        "map_version": map_version,
+        "linked": len(links),
+        "unlinked": sorted(unlinked),
+        "link_source": sources,
+        "cached": False,
+    }
+    record_stage_run(
+        warehouse,
+        StageKey(env_id),
+        StageOutcome("link", input_fp, False, len(links), 0, detail),
+        {"deblur": deblur, "margin": margin},
+        {"inputs": input_fp},
+        None,
+        started,
+        partition=values,
+    )
     return detail

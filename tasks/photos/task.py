@@ -29,14 +29,18 @@ def merge_photos(root: Path, env_id: str, new: pa.Table) -> dict[str, int]:
         old = read_partition(root, "photos", values)
         incoming = new.filter(pc.equal(new["object_name"], name))
         have = set(old["photo_id"].to_pylist())
-        fresh = incoming.filter(pc.invert(pc.is_in(incoming["photo_id"], pa.array(list(have),
-                                                                                   pa.string()))))
+        fresh = incoming.filter(
+            pc.invert(pc.is_in(incoming["photo_id"], pa.array(list(have), pa.string())))
+        )
         if fresh.num_rows == 0:
             continue
         merged = pa.concat_tables([old, fresh]).sort_by("photo_id")
         fp = fingerprint_json(sorted(merged["photo_id"].to_pylist()))
-        merged = merged.set_column(merged.schema.get_field_index("fingerprint"), "fingerprint",
-                                   pa.array([fp] * merged.num_rows))
+        merged = merged.set_column(
+            merged.schema.get_field_index("fingerprint"),
+            "fingerprint",
+            pa.array([fp] * merged.num_rows),
+        )
         write_partition(root, "photos", merged, fp)
         added += fresh.num_rows
     return {"added": added, "seen": new.num_rows}
@@ -48,15 +52,32 @@ def photos_add_task(warehouse: Path, env_id: str, folder: Path) -> dict[str, Any
     folder_fp = fingerprint_paths([folder])
     if last_run_fingerprint(warehouse, env_id, "photos") == folder_fp:
         outcome = StageOutcome("photos", folder_fp, cached=True)
-        record_stage_run(warehouse, StageKey(env_id), outcome, {"folder": str(folder)},
-                         {"folder": folder_fp}, None, started, partition={"env_id": env_id})
+        record_stage_run(
+            warehouse,
+            StageKey(env_id),
+            outcome,
+            {"folder": str(folder)},
+            {"folder": folder_fp},
+            None,
+            started,
+            partition={"env_id": env_id},
+        )
         return {"fingerprint": folder_fp, "added": 0, "cached": True}
     entries = scan_photo_folder(folder)
     built = photos_table(entries, env_id, fingerprint="", added_ns=started)
     counts = merge_photos(warehouse, env_id, built.table)
     detail = {**counts, "duplicates_in_folder": [str(p) for p in built.duplicates]}
-    outcome = StageOutcome("photos", folder_fp, cached=counts["added"] == 0,
-                           n_rows=counts["added"], detail=detail)
-    record_stage_run(warehouse, StageKey(env_id), outcome, {"folder": str(folder)},
-                     {"folder": folder_fp}, None, started, partition={"env_id": env_id})
+    outcome = StageOutcome(
+        "photos", folder_fp, cached=counts["added"] == 0, n_rows=counts["added"], detail=detail
+    )
+    record_stage_run(
+        warehouse,
+        StageKey(env_id),
+        outcome,
+        {"folder": str(folder)},
+        {"folder": folder_fp},
+        None,
+        started,
+        partition={"env_id": env_id},
+    )
     return {"fingerprint": folder_fp, "cached": False, **detail}

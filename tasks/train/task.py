@@ -11,7 +11,7 @@ import numpy as np
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from tasks.datasets import EnvData, load_env_data
+from tasks.datasets import DataError, EnvData, load_env_data
 from tasks.frame_codec import decode_rgb
 from tasks.registry import ModelRecord, find_model, register_model
 from tasks.stage_specs import TRAIN
@@ -50,6 +50,9 @@ def train_task(
     """The model version for this data and config; trained only if not yet registered."""
     started = time.time_ns()
     data = load_env_data(warehouse, env_id, deblur)
+    if method != "simview" and data.photo_split("train").num_rows == 0:
+        raise DataError(f"{method} needs training photos of linked objects; environment "
+                        f"{env_id!r} has none (bridgenav photos add, then a run that links them)")
     per_object = data.photo_split("train", shots)["object_name"].value_counts().to_pylist()
     shots_used = max((int(c["counts"]) for c in per_object), default=0)
     config = TrainConfig(method=cast(Method, method), shots=shots_used, seed=seed, **overrides)

@@ -52,13 +52,14 @@ class WorldConfig(BaseModel):
 
     @staticmethod
     def small() -> WorldConfig:
-        """For unit tests: few frames and objects, sparse sensors, 4 queries per target."""
+        """For unit tests: few frames and objects, 4 queries per target; LiDAR and odometry
+        at the full robot's rates so poses can still be estimated."""
         return WorldConfig(
             n_objects=20,
             n_targets=3,
             camera_hz=40 / 120,
-            lidar_hz=0.5,
-            odom_hz=5.0,
+            lidar_hz=10.0,  # as on the full robot: KISS-ICP needs scans close together
+            odom_hz=50.0,
             train_photos=1,
             query_azimuths=2,
             query_heights=("standing",),
