@@ -11,8 +11,22 @@ from typer.testing import CliRunner
 
 from flows.cli import app
 
-SUBCOMMANDS = ["world", "ingest", "run", "photos", "import-crops", "train", "embed", "evaluate",
-               "benchmark", "locate", "nightly", "demo", "bench", "status"]
+SUBCOMMANDS = [
+    "world",
+    "ingest",
+    "run",
+    "photos",
+    "import-crops",
+    "train",
+    "embed",
+    "evaluate",
+    "benchmark",
+    "locate",
+    "nightly",
+    "demo",
+    "bench",
+    "status",
+]
 
 runner = CliRunner()
 

@@ -24,18 +24,40 @@ from tasks.warehouse.store import (
 def _poses(log_id: str, n: int, x: float = 0.0) -> pa.Table:
     return pa.table(
         {
-            "robot_id": ["r1"] * n, "env_id": ["home"] * n, "log_id": [log_id] * n,
-            "frame_idx": list(range(n)), "stamp_ns": [i * 1_000_000 for i in range(n)],
-            "x": [x] * n, "y": [0.0] * n, "z": [0.0] * n,
-            "qx": [0.0] * n, "qy": [0.0] * n, "qz": [0.0] * n, "qw": [1.0] * n,
-            "source": ["tf"] * n, "fingerprint": ["fp"] * n,
+            "robot_id": ["r1"] * n,
+            "env_id": ["home"] * n,
+            "log_id": [log_id] * n,
+            "frame_idx": list(range(n)),
+            "stamp_ns": [i * 1_000_000 for i in range(n)],
+            "x": [x] * n,
+            "y": [0.0] * n,
+            "z": [0.0] * n,
+            "qx": [0.0] * n,
+            "qy": [0.0] * n,
+            "qz": [0.0] * n,
+            "qw": [1.0] * n,
+            "source": ["tf"] * n,
+            "fingerprint": ["fp"] * n,
         }
     )
 
 
 def test_every_required_table_has_a_versioned_schema_with_fleet_keys() -> None:
-    required = {"frames", "poses", "instances", "voxels", "crops", "photos", "photo_links",
-                "models", "embeddings", "eval_runs", "eval_ranks", "eval_results", "stage_runs"}
+    required = {
+        "frames",
+        "poses",
+        "instances",
+        "voxels",
+        "crops",
+        "photos",
+        "photo_links",
+        "models",
+        "embeddings",
+        "eval_runs",
+        "eval_ranks",
+        "eval_results",
+        "stage_runs",
+    }
     assert required <= set(TABLES)
     for spec in TABLES.values():
         names = spec.schema.names
@@ -93,7 +115,9 @@ def test_catalog_views_exist_for_every_table_even_when_empty(tmp_path: Path) -> 
         con.close()
 
 
-def test_a_killed_write_leaves_no_visible_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_killed_write_leaves_no_visible_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     write_partition(tmp_path, "poses", _poses("a", 3), "a" * 64)
 
     def boom(*args: object, **kwargs: object) -> None:
@@ -116,12 +140,15 @@ def test_run_stage_caches_on_fingerprint(tmp_path: Path) -> None:
         calls.append(fp)
         return {"poses": _poses("a", 2)}, {"n": 2}
 
-    first = run_stage(tmp_path, spec, key, inputs={"x": "1"}, params={"p": 1}, seed=0,
-                      compute=compute)
-    again = run_stage(tmp_path, spec, key, inputs={"x": "1"}, params={"p": 1}, seed=0,
-                      compute=compute)
-    changed = run_stage(tmp_path, spec, key, inputs={"x": "1"}, params={"p": 2}, seed=0,
-                        compute=compute)
+    first = run_stage(
+        tmp_path, spec, key, inputs={"x": "1"}, params={"p": 1}, seed=0, compute=compute
+    )
+    again = run_stage(
+        tmp_path, spec, key, inputs={"x": "1"}, params={"p": 1}, seed=0, compute=compute
+    )
+    changed = run_stage(
+        tmp_path, spec, key, inputs={"x": "1"}, params={"p": 2}, seed=0, compute=compute
+    )
     assert (first.cached, again.cached, changed.cached) == (False, True, False)
     assert len(calls) == 2 and first.fingerprint != changed.fingerprint
     refresh_catalog(tmp_path)

@@ -6,7 +6,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
-import numpy as np
 import pyarrow as pa
 from pydantic import BaseModel, Field
 from tqdm import tqdm
@@ -24,11 +23,13 @@ class CropConfig(BaseModel):
     min_side_px: int = Field(15, ge=1, description="reject boxes with a shorter side (GOAT)")
     min_area_px: int = Field(1000, ge=1, description="reject boxes with a smaller area (GOAT)")
     depth_tolerance_m: float = Field(
-        0.05, gt=0, description="map depth must agree with measured depth within this")
+        0.05, gt=0, description="map depth must agree with measured depth within this"
+    )
     render_downsample: int = Field(2, ge=1, description="ray-cast at 1/n resolution")
     jpeg_quality: int = Field(90, ge=50, le=100)
     best_per_instance: int | None = Field(
-        None, ge=1, description="keep only the n best crops per instance (visibility x sharpness)")
+        None, ge=1, description="keep only the n best crops per instance (visibility x sharpness)"
+    )
 
 
 @dataclass(frozen=True)
@@ -44,8 +45,16 @@ def _cut_frame(m: InstanceMap, frame: Frame, cfg: CropConfig) -> list[_Cut]:
         return []
     h, w = frame.depth_m.shape
     f = cfg.render_downsample
-    small = renderer_for(m).render(frame.intrinsics, w, h, frame.camera_to_world, frame.depth_m,
-                                   cfg.depth_tolerance_m, f, upsample=False)
+    small = renderer_for(m).render(
+        frame.intrinsics,
+        w,
+        h,
+        frame.camera_to_world,
+        frame.depth_m,
+        cfg.depth_tolerance_m,
+        f,
+        upsample=False,
+    )
     boxes = boxes_from_block_mask(small, f, w, h, cfg.min_side_px, cfg.min_area_px)
     if not boxes:
         return []
@@ -53,7 +62,7 @@ def _cut_frame(m: InstanceMap, frame: Frame, cfg: CropConfig) -> list[_Cut]:
     lap = cv2.Laplacian(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY), cv2.CV_32F)
     out = []
     for box in boxes:
-        blur = float(lap[box.y0:box.y1, box.x0:box.x1].var())
+        blur = float(lap[box.y0 : box.y1, box.x0 : box.x1].var())
         jpeg = encode_jpeg(square_crop(frame.rgb, box), cfg.jpeg_quality)
         out.append(_Cut(frame, box, blur, jpeg))
     return out
@@ -76,28 +85,36 @@ def crops_for_log(
     stream = iter_frames(frames, poses, rgb_override=rgb_override)
     with ThreadPoolExecutor(max_workers=threads) as pool:
         results = pool.map(lambda f: _cut_frame(m, f, config), stream)
-        for found in tqdm(results, total=frames.num_rows, disable=not progress, desc="crops",
-                          unit="frame"):
+        for found in tqdm(
+            results, total=frames.num_rows, disable=not progress, desc="crops", unit="frame"
+        ):
             cuts.extend(found)
     if config.best_per_instance is not None:
         cuts = _best(cuts, config.best_per_instance)
     keys = frames.slice(0, 1).select(["robot_id", "env_id", "log_id"]).to_pylist()
     key = keys[0] if keys else {"robot_id": "", "env_id": "", "log_id": ""}
     n = len(cuts)
-    return pa.table({
-        "robot_id": [key["robot_id"]] * n, "env_id": [key["env_id"]] * n,
-        "log_id": [key["log_id"]] * n, "map_version": [map_version] * n, "deblur": [deblur] * n,
-        "crop_id": [f"{key['log_id']}:{c.frame.frame_idx}:{c.box.instance_id}" for c in cuts],
-        "frame_idx": [c.frame.frame_idx for c in cuts],
-        "stamp_ns": [c.frame.stamp_ns for c in cuts],
-        "instance_id": [c.box.instance_id for c in cuts],
-        "x0": [c.box.x0 for c in cuts], "y0": [c.box.y0 for c in cuts],
-        "x1": [c.box.x1 for c in cuts], "y1": [c.box.y1 for c in cuts],
-        "visible_px": [c.box.visible_px for c in cuts],
-        "blur_score": pa.array([c.blur for c in cuts], pa.float32()),
-        "jpeg": [c.jpeg for c in cuts],
-        "fingerprint": [fingerprint] * n,
-    })
+    return pa.table(
+        {
+            "robot_id": [key["robot_id"]] * n,
+            "env_id": [key["env_id"]] * n,
+            "log_id": [key["log_id"]] * n,
+            "map_version": [map_version] * n,
+            "deblur": [deblur] * n,
+            "crop_id": [f"{key['log_id']}:{c.frame.frame_idx}:{c.box.instance_id}" for c in cuts],
+            "frame_idx": [c.frame.frame_idx for c in cuts],
+            "stamp_ns": [c.frame.stamp_ns for c in cuts],
+            "instance_id": [c.box.instance_id for c in cuts],
+            "x0": [c.box.x0 for c in cuts],
+            "y0": [c.box.y0 for c in cuts],
+            "x1": [c.box.x1 for c in cuts],
+            "y1": [c.box.y1 for c in cuts],
+            "visible_px": [c.box.visible_px for c in cuts],
+            "blur_score": pa.array([c.blur for c in cuts], pa.float32()),
+            "jpeg": [c.jpeg for c in cuts],
+            "fingerprint": [fingerprint] * n,
+        }
+    )
 
 
 def _best(cuts: list[_Cut], n: int) -> list[_Cut]:

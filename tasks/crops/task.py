@@ -20,27 +20,57 @@ from tasks.warehouse.store import read_partition
 
 
 @task(name="cut-crops", cache_policy=NO_CACHE)
-def crops_task(warehouse: Path, entry: LogEntry, inputs: dict[str, str], deblur: str,
-               map_version: str, map_params: dict[str, Any], params: dict[str, Any],
-               force: bool, progress: bool) -> dict[str, Any]:
+def crops_task(
+    warehouse: Path,
+    entry: LogEntry,
+    inputs: dict[str, str],
+    deblur: str,
+    map_version: str,
+    map_params: dict[str, Any],
+    params: dict[str, Any],
+    force: bool,
+    progress: bool,
+) -> dict[str, Any]:
     config = CropConfig(**params)
     values = {"env_id": entry.env_id, "log_id": entry.log_id, "map_version": map_version}
 
     def compute(fp: str) -> tuple[dict[str, pa.Table], dict[str, Any]]:
-        m = load_map(read_partition(warehouse, "voxels", values),
-                     read_partition(warehouse, "instances", values), MapConfig(**map_params))
+        m = load_map(
+            read_partition(warehouse, "voxels", values),
+            read_partition(warehouse, "instances", values),
+            MapConfig(**map_params),
+        )
         frames = read_partition(warehouse, "frames", values)
         poses = read_partition(warehouse, "poses", values)
-        table = crops_for_log(frames, poses, m, config, map_version, fp, deblur=deblur,
-                              rgb_override=deblurred_rgb(warehouse, entry, deblur),
-                              progress=progress)
+        table = crops_for_log(
+            frames,
+            poses,
+            m,
+            config,
+            map_version,
+            fp,
+            deblur=deblur,
+            rgb_override=deblurred_rgb(warehouse, entry, deblur),
+            progress=progress,
+        )
         n_inst = len(set(table["instance_id"].to_pylist()))
         return {"crops": table}, {"crops": table.num_rows, "instances_with_crops": n_inst}
 
     outcome = run_stage(
-        warehouse, CROPS, StageKey(entry.env_id, entry.robot_id, entry.log_id),
-        inputs=inputs, params={**config.model_dump(mode="json"), "deblur": deblur},
-        seed=None, compute=compute, force=force, partition=values,
+        warehouse,
+        CROPS,
+        StageKey(entry.env_id, entry.robot_id, entry.log_id),
+        inputs=inputs,
+        params={**config.model_dump(mode="json"), "deblur": deblur},
+        seed=None,
+        compute=compute,
+        force=force,
+        partition=values,
     )
-    return {"fingerprint": outcome.fingerprint, "cached": outcome.cached,
-            "rows": outcome.n_rows, "wall_s": round(outcome.wall_s, 3), **outcome.detail}
+    return {
+        "fingerprint": outcome.fingerprint,
+        "cached": outcome.cached,
+        "rows": outcome.n_rows,
+        "wall_s": round(outcome.wall_s, 3),
+        **outcome.detail,
+    }

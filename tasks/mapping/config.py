@@ -17,7 +17,7 @@ class MapConfig(BaseModel):
         default=3, ge=1, description="fuse every n-th depth pixel in each image direction"
     )
     min_segment_px: int = Field(
-        default=600,
+        default=150,
         ge=1,
         description="full-resolution pixels a segment needs to start a new instance; smaller"
         " segments can still join existing instances",
@@ -27,6 +27,18 @@ class MapConfig(BaseModel):
     )
     min_voxels: int = Field(
         default=10, ge=1, description="voxels an instance must hold to survive finalize()"
+    )
+    cluster_gap_voxels: int = Field(
+        default=1,
+        ge=0,
+        description="finalize() keeps only the largest cluster of each instance's voxels, voxels"
+        " within this many voxels of each other counting as one cluster (0 keeps all voxels)",
+    )
+    max_instance_extent_m: float = Field(
+        default=0.5,
+        gt=0,
+        description="instances whose bounding box is longer than this on any side after"
+        " finalize() are structure (walls, furniture), not objects, and are dropped",
     )
     association_min_overlap: float = Field(
         default=0.2,
@@ -50,7 +62,7 @@ class MapConfig(BaseModel):
         " as the two instances co-occurring in that frame",
     )
     merge_min_frames: int = Field(
-        default=2, ge=1, description="co-occurring frames after which two instances are merged"
+        default=1000, ge=1, description="co-occurring frames after which two instances are merged"
     )
     floor_z: float | None = Field(
         default=None,

@@ -26,6 +26,7 @@ from tasks.mapping.occupancy import (
     free_voxels,
 )
 from tasks.mapping.voxel_keys import (
+    connected_clusters,
     lookup,
     pack,
     unique_sorted,
@@ -254,12 +255,16 @@ class InstanceMap:
         """Merge co-occurring instances, drop rare or small ones, renumber densely 1..K."""
         self._merge_co_occurring()
         labelled = (self._labels > 0) & (self._conf > 0)
+        if self.config.cluster_gap_voxels > 0:
+            labelled &= self._in_largest_cluster(labelled)
         counts = np.bincount(self._labels[labelled], minlength=self._next_id)
+        too_long = self._too_long(labelled)
         survivors = [
             inst
             for inst in sorted(self._observations)
             if self._observations[inst] >= self.config.min_observations
             and counts[inst] >= self.config.min_voxels
+            and not too_long[inst]
         ]
         renumber = np.zeros(self._next_id, dtype=np.int32)
         renumber[survivors] = np.arange(1, len(survivors) + 1, dtype=np.int32)
@@ -273,6 +278,38 @@ class InstanceMap:
         self._merged_into.clear()
         self._next_id = len(survivors) + 1
         self.revision += 1
+
+    def _in_largest_cluster(self, labelled: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Mask of the labelled voxels lying in their instance's largest spatial cluster: stray
+        voxels (flying pixels, a wall patch voted in once) do not stretch an instance."""
+        idx = np.flatnonzero(labelled)
+        out = np.zeros(len(self._labels), dtype=bool)
+        if len(idx) == 0:
+            return out
+        labels = self._labels[idx]
+        cluster = connected_clusters(self._keys[idx], labels, self.config.cluster_gap_voxels)
+        roots, sizes = np.unique(cluster, return_counts=True)
+        root_label = labels[roots]
+        order = np.lexsort((roots, -sizes, root_label))  # per label: largest cluster first
+        _, first = np.unique(root_label[order], return_index=True)
+        best = roots[order][first]
+        out[idx[np.isin(cluster, best)]] = True
+        return out
+
+    def _too_long(self, labelled: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Per instance id: whether its labelled voxels span more than max_instance_extent_m."""
+        too_long = np.zeros(self._next_id, dtype=bool)
+        labels = self._labels[labelled]
+        if len(labels) == 0:
+            return too_long
+        ijk = unpack(self._keys[labelled]).astype(np.int64)
+        order = np.argsort(labels, kind="stable")
+        labels, ijk = labels[order], ijk[order]
+        starts = np.flatnonzero(np.r_[True, labels[1:] != labels[:-1]])
+        span = np.maximum.reduceat(ijk, starts, axis=0) - np.minimum.reduceat(ijk, starts, axis=0)
+        side = (span.max(axis=1) + 1) * self.config.voxel_size
+        too_long[labels[starts]] = side > self.config.max_instance_extent_m + 1e-9
+        return too_long
 
     # -- read-out -------------------------------------------------------------------------------
 

@@ -28,33 +28,46 @@ def map_tables(
     def col_f(i: int) -> pa.Array:
         return pa.concat_arrays([pa.array(pts[:, i], pa.float32()), none_f])
 
-    voxels = pa.table({
-        "robot_id": pa.nulls(n, pa.string()), "env_id": [env_id] * n,
-        "log_id": pa.nulls(n, pa.string()), "map_version": [map_version] * n,
-        "layer": ["instance"] * n_i + ["occupied"] * n_o + ["free"] * n_f,
-        "voxel_size": [m.config.voxel_size] * n_i + [m.config.occupancy_voxel] * (n_o + n_f),
-        "ix": cat[:, 0], "iy": cat[:, 1], "iz": cat[:, 2],
-        "instance_id": pa.concat_arrays([pa.array(arrays["instance_ids"], pa.int32()),
-                                         pa.nulls(n_o + n_f, pa.int32())]),
-        "px": col_f(0), "py": col_f(1), "pz": col_f(2),
-        "hits": pa.concat_arrays([pa.nulls(n_i, pa.int32()), pa.array(hits, pa.int32()),
-                                  pa.nulls(n_f, pa.int32())]),
-        "fingerprint": [fingerprint] * n,
-    })
+    voxels = pa.table(
+        {
+            "robot_id": pa.nulls(n, pa.string()),
+            "env_id": [env_id] * n,
+            "log_id": pa.nulls(n, pa.string()),
+            "map_version": [map_version] * n,
+            "layer": ["instance"] * n_i + ["occupied"] * n_o + ["free"] * n_f,
+            "voxel_size": [m.config.voxel_size] * n_i + [m.config.occupancy_voxel] * (n_o + n_f),
+            "ix": cat[:, 0],
+            "iy": cat[:, 1],
+            "iz": cat[:, 2],
+            "instance_id": pa.concat_arrays(
+                [pa.array(arrays["instance_ids"], pa.int32()), pa.nulls(n_o + n_f, pa.int32())]
+            ),
+            "px": col_f(0),
+            "py": col_f(1),
+            "pz": col_f(2),
+            "hits": pa.concat_arrays(
+                [pa.nulls(n_i, pa.int32()), pa.array(hits, pa.int32()), pa.nulls(n_f, pa.int32())]
+            ),
+            "fingerprint": [fingerprint] * n,
+        }
+    )
     summaries = m.instances()
     k = len(summaries)
-    instances = pa.table({
-        "robot_id": pa.nulls(k, pa.string()), "env_id": [env_id] * k,
-        "map_version": [map_version] * k,
-        "instance_id": [s.instance_id for s in summaries],
-        "voxel_count": [s.voxel_count for s in summaries],
-        **{f"c{a}": [s.centroid[i] for s in summaries] for i, a in enumerate("xyz")},
-        **{f"min_{a}": [s.bbox_min[i] for s in summaries] for i, a in enumerate("xyz")},
-        **{f"max_{a}": [s.bbox_max[i] for s in summaries] for i, a in enumerate("xyz")},
-        "n_observations": [s.n_observations for s in summaries],
-        "class_name": pa.array([s.class_name for s in summaries], pa.string()),
-        "fingerprint": [fingerprint] * k,
-    })
+    instances = pa.table(
+        {
+            "robot_id": pa.nulls(k, pa.string()),
+            "env_id": [env_id] * k,
+            "map_version": [map_version] * k,
+            "instance_id": [s.instance_id for s in summaries],
+            "voxel_count": [s.voxel_count for s in summaries],
+            **{f"c{a}": [s.centroid[i] for s in summaries] for i, a in enumerate("xyz")},
+            **{f"min_{a}": [s.bbox_min[i] for s in summaries] for i, a in enumerate("xyz")},
+            **{f"max_{a}": [s.bbox_max[i] for s in summaries] for i, a in enumerate("xyz")},
+            "n_observations": [s.n_observations for s in summaries],
+            "class_name": pa.array([s.class_name for s in summaries], pa.string()),
+            "fingerprint": [fingerprint] * k,
+        }
+    )
     return voxels, instances
 
 
@@ -69,14 +82,15 @@ def load_map(voxels: pa.Table, instances: pa.Table, config: MapConfig) -> Instan
         "voxel_size": np.array([config.voxel_size]),
         "occupancy_voxel": np.array([config.occupancy_voxel]),
         "instance_ijk": ijk[inst].astype(np.int32),
-        "instance_ids": voxels.column("instance_id").to_numpy(zero_copy_only=False)[inst]
+        "instance_ids": voxels.column("instance_id")
+        .to_numpy(zero_copy_only=False)[inst]
         .astype(np.int32),
         "instance_points": np.stack(
             [voxels.column(c).to_numpy(zero_copy_only=False)[inst] for c in ("px", "py", "pz")],
-            axis=1).astype(np.float32),
+            axis=1,
+        ).astype(np.float32),
         "occupied_ijk": ijk[occ].astype(np.int32),
-        "occupied_hits": voxels.column("hits").to_numpy(zero_copy_only=False)[occ]
-        .astype(np.int32),
+        "occupied_hits": voxels.column("hits").to_numpy(zero_copy_only=False)[occ].astype(np.int32),
         "summary_ids": order.column("instance_id").to_numpy().astype(np.int32),
         "summary_observations": order.column("n_observations").to_numpy().astype(np.int32),
     }

@@ -23,8 +23,16 @@ def map_version_for(fingerprint: str) -> str:
 
 
 @task(name="build-map", cache_policy=NO_CACHE)
-def map_task(warehouse: Path, env_id: str, logs: list[LogEntry], inputs: dict[str, str],
-             deblur: str, params: dict[str, Any], force: bool, progress: bool) -> dict[str, Any]:
+def map_task(
+    warehouse: Path,
+    env_id: str,
+    logs: list[LogEntry],
+    inputs: dict[str, str],
+    deblur: str,
+    params: dict[str, Any],
+    force: bool,
+    progress: bool,
+) -> dict[str, Any]:
     config = MapConfig(**params)
     dumped = {**config.model_dump(mode="json"), "deblur": deblur}
     version = map_version_for(stage_fingerprint(MAP, inputs, dumped, None))
@@ -34,16 +42,34 @@ def map_task(warehouse: Path, env_id: str, logs: list[LogEntry], inputs: dict[st
         parts = []
         for e in logs:
             keys = {"env_id": env_id, "log_id": e.log_id, "deblur": deblur}
-            parts.append(LogForMap(e.log_id, read_partition(warehouse, "frames", keys),
-                                   read_partition(warehouse, "poses", keys),
-                                   read_partition(warehouse, "segments", keys)))
+            parts.append(
+                LogForMap(
+                    e.log_id,
+                    read_partition(warehouse, "frames", keys),
+                    read_partition(warehouse, "poses", keys),
+                    read_partition(warehouse, "segments", keys),
+                )
+            )
         m = build_map(parts, config, progress=progress)
         voxels, instances = map_tables(m, env_id, version, fp)
         return {"voxels": voxels, "instances": instances}, {"instances": instances.num_rows}
 
     outcome = run_stage(
-        warehouse, MAP, StageKey(env_id), inputs=inputs, params=dumped, seed=None,
-        compute=compute, force=force, partition=values,
+        warehouse,
+        MAP,
+        StageKey(env_id),
+        inputs=inputs,
+        params=dumped,
+        seed=None,
+        compute=compute,
+        force=force,
+        partition=values,
     )
-    return {"fingerprint": outcome.fingerprint, "cached": outcome.cached, "map_version": version,
-            "rows": outcome.n_rows, "wall_s": round(outcome.wall_s, 3), **outcome.detail}
+    return {
+        "fingerprint": outcome.fingerprint,
+        "cached": outcome.cached,
+        "map_version": version,
+        "rows": outcome.n_rows,
+        "wall_s": round(outcome.wall_s, 3),
+        **outcome.detail,
+    }

@@ -60,3 +60,37 @@ def lookup(sorted_keys: I64, keys: I64) -> I64:
         return np.full(len(keys), -1, dtype=np.int64)
     pos = np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)
     return np.where(sorted_keys[pos] == keys, pos, -1).astype(np.int64)
+
+
+def connected_clusters(keys: I64, groups: NDArray[np.integer], gap: int = 1) -> I64:
+    """Cluster id of each voxel: voxels of the same group within ``gap`` voxels of each other
+    (26-neighbourhood for gap 1) share a cluster; ids are the smallest member index.
+
+    ``keys`` must be sorted and unique."""
+    n = len(keys)
+    parent = np.arange(n, dtype=np.int64)
+    if n == 0:
+        return parent
+    ijk = unpack(keys)
+    r = range(-gap, gap + 1)
+    offsets = [(a, b, c) for a in r for b in r for c in r if (a, b, c) > (0, 0, 0)]
+    pairs_a: list[I64] = []
+    pairs_b: list[I64] = []
+    for off in offsets:
+        found = lookup(keys, pack(ijk + np.array(off, dtype=np.int32)))
+        ok = found >= 0
+        src = np.flatnonzero(ok)
+        dst = found[ok]
+        same = groups[src] == groups[dst]
+        pairs_a.append(src[same])
+        pairs_b.append(dst[same])
+    a = np.concatenate(pairs_a)
+    b = np.concatenate(pairs_b)
+    while True:  # min-label propagation over the neighbour pairs until stable
+        low = np.minimum(parent[a], parent[b])
+        before = parent.copy()
+        np.minimum.at(parent, a, low)
+        np.minimum.at(parent, b, low)
+        parent = parent[parent]
+        if np.array_equal(parent, before):
+            return parent

@@ -29,8 +29,11 @@ def segment_geometry(frame: WorkingFrame, up: F32, config: SegmentConfig) -> Geo
     on_support = supports > 0
     edges = boundary_mask(frame, config)
 
-    raised_count, raised, raised_stats = _components(frame.valid & ~on_support & ~edges.any)
-    flat_mask = _off_colour(frame, supports, support_count, config) & ~edges.geometric
+    cuts = {"depth": edges.depth, "geometric": edges.geometric, "any": edges.any}[
+        config.raised_edges
+    ]
+    raised_count, raised, raised_stats = _components(frame.valid & ~on_support & ~cuts)
+    flat_mask = _off_colour(frame, up, supports, support_count, config) & ~edges.geometric
     flat_count, flat, flat_stats = _components(flat_mask)
     clusters = np.where(flat > 0, flat + raised_count, raised).astype(np.int32)
     count = raised_count + flat_count
@@ -65,13 +68,17 @@ def _components(mask: Mask) -> tuple[int, Labels, NDArray[np.int32]]:
 
 
 def _off_colour(
-    frame: WorkingFrame, supports: Labels, support_count: int, config: SegmentConfig
+    frame: WorkingFrame, up: F32, supports: Labels, support_count: int, config: SegmentConfig
 ) -> Mask:
-    """Support pixels whose colour is far from their support's median colour."""
+    """Support pixels whose colour is far from their support's median colour; supports further
+    below the camera than ``flat_max_drop_m`` (the floor under a robot's camera) are skipped, as
+    floor patterns are not objects."""
     limit_sq = np.float32(config.flat_colour_distance**2)
     off: Mask = np.zeros(supports.shape, dtype=bool)
     for piece in range(1, support_count + 1):
         rows, cols = np.nonzero(supports == piece)
+        if -float(np.median(frame.points[rows, cols] @ up)) > config.flat_max_drop_m:
+            continue
         colours = frame.lab[rows, cols]
         diff = colours - np.median(colours, axis=0).astype(np.float32)
         far = np.einsum("ij,ij->i", diff, diff) > limit_sq

@@ -26,7 +26,7 @@ class SegmentConfig(BaseModel):
     whose world frame is arbitrary) or when no pose is given, gravity is estimated from the
     normals of the depth image, assuming the dominant horizontal surfaces face up."""
 
-    downscale: int = Field(4, ge=1, le=8)
+    downscale: int = Field(2, ge=1, le=8)
     """Work at 1/downscale of the input resolution; labels are upsampled with nearest."""
 
     min_depth_m: float = Field(0.3, gt=0)
@@ -38,13 +38,18 @@ class SegmentConfig(BaseModel):
     depth_smoothing_px: int = Field(3, ge=1)
     """Box filter size (working pixels) applied to depth before normals are taken."""
 
-    depth_edge_ratio: float = Field(0.04, gt=0)
+    depth_edge_ratio: float = Field(0.02, gt=0)
     """A depth jump between neighbouring working pixels larger than this fraction of the depth
-    separates segments (0.04 = 4 cm at 1 m)."""
+    separates segments (0.02 = 2 cm at 1 m)."""
 
     normal_edge_deg: float = Field(40.0, gt=0, lt=180)
     """Neighbouring normals more than this many degrees apart separate segments (box edges, the
     crease between an object and the surface it leans on)."""
+
+    raised_edges: Literal["depth", "geometric", "any"] = "depth"
+    """Which boundaries cut the pixels off the supports into object candidates: depth jumps only
+    (robust to depth noise and texture: small objects stay whole), depth and normal creases, or
+    any boundary including colour. Flat items on supports are always cut by colour."""
 
     colour_edge: float = Field(22.0, gt=0)
     """CIELAB distance (OpenCV 8-bit scale) between neighbouring working pixels that separates
@@ -57,10 +62,10 @@ class SegmentConfig(BaseModel):
     """Points this close to a support plane's height belong to it (the RANSAC inlier distance
     of a plane fit, applied along gravity)."""
 
-    min_plane_fraction: float = Field(0.03, gt=0, lt=1)
+    min_plane_fraction: float = Field(0.01, gt=0, lt=1)
     """A height peak must hold this fraction of the valid pixels to count as a support plane."""
 
-    max_planes: int = Field(6, ge=0)
+    max_planes: int = Field(10, ge=0)
     """At most this many support planes (floor, table, counter, shelves) are removed."""
 
     min_support_size_m: float = Field(0.45, gt=0)
@@ -71,10 +76,14 @@ class SegmentConfig(BaseModel):
     """CIELAB distance from a support plane's median colour above which plane pixels are taken as
     flat objects lying on it (magazines, books, papers), which depth alone cannot separate."""
 
-    min_segment_area_px: int = Field(300, ge=1)
+    flat_max_drop_m: float = Field(0.85, gt=0)
+    """Flat objects are only looked for on supports at most this far below the camera: lower ones
+    are the floor (a robot's camera is about 1 m up), whose tiles and patterns are not objects."""
+
+    min_segment_area_px: int = Field(150, ge=1)
     """Segments smaller than this many full-resolution pixels are dropped."""
 
-    min_thickness_px: float = Field(12.0, ge=0)
+    min_thickness_px: float = Field(6.0, ge=0)
     """Segments thinner than this (area over the longer bounding-box side, full-resolution pixels)
     are dropped: seams, table rims and shadow lines rather than objects."""
 
@@ -84,7 +93,7 @@ class SegmentConfig(BaseModel):
     min_object_size_m: float = Field(0.03, gt=0)
     """Segments whose 3D bounding-box diagonal is below this are dropped as noise."""
 
-    max_object_size_m: float = Field(0.9, gt=0)
+    max_object_size_m: float = Field(0.5, gt=0)
     """Segments whose 3D bounding-box diagonal exceeds this are structure (walls, cabinets)."""
 
     fastsam_image_size: int = Field(640, ge=32)

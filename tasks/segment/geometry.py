@@ -88,9 +88,10 @@ def _normals(points: F32, valid: Mask) -> tuple[F32, Mask]:
 
 @dataclass(frozen=True)
 class Boundaries:
-    """Pixels whose right or lower neighbour lies across a boundary: depth or normal
-    (``geometric``) and any kind including colour (``any``)."""
+    """Pixels whose right or lower neighbour lies across a boundary: a depth jump (``depth``),
+    depth or normal (``geometric``) and any kind including colour (``any``)."""
 
+    depth: Mask
     geometric: Mask
     any: Mask
 
@@ -98,6 +99,7 @@ class Boundaries:
 def boundary_mask(frame: WorkingFrame, config: SegmentConfig) -> Boundaries:
     cos_edge = np.float32(np.cos(np.deg2rad(config.normal_edge_deg)))
     colour_sq = np.float32(config.colour_edge**2)
+    jumps = np.zeros(frame.depth.shape, dtype=bool)
     geometric = np.zeros(frame.depth.shape, dtype=bool)
     colour_edges = np.zeros(frame.depth.shape, dtype=bool)
     for axis in (0, 1):
@@ -112,9 +114,10 @@ def boundary_mask(frame: WorkingFrame, config: SegmentConfig) -> Boundaries:
                                < cos_edge)
         dlab = frame.lab[pa] - frame.lab[pb]
         colour = np.einsum("ijk,ijk->ij", dlab, dlab) > colour_sq
+        jumps[pa] |= jump
         geometric[pa] |= jump | bend
         colour_edges[pa] |= colour
-    return Boundaries(geometric, geometric | colour_edges)
+    return Boundaries(jumps, geometric, geometric | colour_edges)
 
 
 def label_extents(labels: NDArray[np.int32], count: int, frame: WorkingFrame) -> F32:

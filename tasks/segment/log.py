@@ -44,15 +44,26 @@ def segment_log(
     stream = iter_frames(frames, poses, rgb_override=rgb_override)
     rows: list[tuple[int, int, bytes]] = []
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        for idx, labels in tqdm(pool.map(run, stream), total=frames.num_rows, disable=not progress,
-                                desc="segment", unit="frame"):
+        for idx, labels in tqdm(
+            pool.map(run, stream),
+            total=frames.num_rows,
+            disable=not progress,
+            desc="segment",
+            unit="frame",
+        ):
             rows.append((idx, int(labels.max(initial=0)), labels_to_png(labels)))
     keys = frames.slice(0, 1).select(["robot_id", "env_id", "log_id"]).to_pylist()
     n = len(rows)
     key = keys[0] if keys else {"robot_id": "", "env_id": "", "log_id": ""}
-    return pa.table({
-        "robot_id": [key["robot_id"]] * n, "env_id": [key["env_id"]] * n,
-        "log_id": [key["log_id"]] * n, "deblur": [deblur] * n,
-        "frame_idx": [r[0] for r in rows], "n_segments": [r[1] for r in rows],
-        "labels_png": [r[2] for r in rows], "fingerprint": [fingerprint] * n,
-    })
+    return pa.table(
+        {
+            "robot_id": [key["robot_id"]] * n,
+            "env_id": [key["env_id"]] * n,
+            "log_id": [key["log_id"]] * n,
+            "deblur": [deblur] * n,
+            "frame_idx": [r[0] for r in rows],
+            "n_segments": [r[1] for r in rows],
+            "labels_png": [r[2] for r in rows],
+            "fingerprint": [fingerprint] * n,
+        }
+    )

@@ -47,6 +47,9 @@ def support_regions(
     up_dot = frame.normals @ up
     facing_up = frame.has_normal & (up_dot > np.cos(np.deg2rad(config.horizontal_deg)))
     loose = ~frame.has_normal | (up_dot > np.cos(np.deg2rad(min(2 * config.horizontal_deg, 80))))
+    # Right on a plane a bent normal is tolerated (smoothing bends normals next to objects), but
+    # not a vertical one: that is an object's side or a wall crossing the plane's height.
+    not_vertical = ~frame.has_normal | (up_dot > np.cos(np.deg2rad(70.0)))
     candidates = height[facing_up]
     support: Mask = np.zeros(frame.depth.shape, dtype=bool)
     min_count = config.min_plane_fraction * max(int(frame.valid.sum()), 1)
@@ -67,8 +70,7 @@ def support_regions(
         near = candidates[np.abs(candidates - centre) < tol]
         plane_height = float(np.median(near)) if near.size else centre
         offset = np.abs(height - plane_height)
-        # Right on the plane the normal is ignored: smoothing bends normals next to objects.
-        support |= frame.valid & (offset < tol) & (loose | (offset < tol / 2))
+        support |= frame.valid & (offset < tol) & (loose | ((offset < tol / 2) & not_vertical))
         clear = int(np.ceil(2 * tol / bin_width))
         hist[max(peak - clear, 0) : peak + clear + 1] = 0
 
