@@ -48,14 +48,18 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT, ENV, LOG,
+                ROBOT,
+                ENV,
+                LOG,
                 _f("frame_idx", pa.int32()),
                 _f("stamp_ns", pa.int64()),
                 _f("camera_frame", pa.string()),
                 _f("width", pa.int32()),
                 _f("height", pa.int32()),
-                _f("fx", pa.float64()), _f("fy", pa.float64()),
-                _f("cx", pa.float64()), _f("cy", pa.float64()),
+                _f("fx", pa.float64()),
+                _f("fy", pa.float64()),
+                _f("cx", pa.float64()),
+                _f("cy", pa.float64()),
                 _f("rgb_format", pa.string()),  # 'jpeg' (passed through) or 'png' (lossless)
                 _f("rgb", pa.binary()),
                 _f("depth_stamp_ns", pa.int64(), nullable=True),
@@ -74,7 +78,9 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT, ENV, LOG,
+                ROBOT,
+                ENV,
+                LOG,
                 _f("scan_idx", pa.int32()),
                 _f("stamp_ns", pa.int64()),
                 _f("sensor_frame", pa.string()),
@@ -91,8 +97,16 @@ _SPECS = [
         "poses",
         1,
         pa.schema(
-            [ROBOT, ENV, LOG, _f("frame_idx", pa.int32()), _f("stamp_ns", pa.int64()),
-             *POSE7, _f("source", pa.string()), FP]
+            [
+                ROBOT,
+                ENV,
+                LOG,
+                _f("frame_idx", pa.int32()),
+                _f("stamp_ns", pa.int64()),
+                *POSE7,
+                _f("source", pa.string()),
+                FP,
+            ]
         ),
         ("env_id", "log_id"),
         "Camera pose in the world frame for every frame, and which estimator gave it.",
@@ -102,7 +116,9 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT, ENV, LOG,
+                ROBOT,
+                ENV,
+                LOG,
                 _f("deblur", pa.string()),
                 _f("frame_idx", pa.int32()),
                 _f("rgb_format", pa.string()),
@@ -119,7 +135,9 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT, ENV, LOG,
+                ROBOT,
+                ENV,
+                LOG,
                 _f("deblur", pa.string()),
                 _f("frame_idx", pa.int32()),
                 _f("n_segments", pa.int32()),
@@ -135,12 +153,20 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT_OPT, ENV, _f("map_version", pa.string()),
+                ROBOT_OPT,
+                ENV,
+                _f("map_version", pa.string()),
                 _f("instance_id", pa.int32()),
                 _f("voxel_count", pa.int32()),
-                _f("cx", pa.float64()), _f("cy", pa.float64()), _f("cz", pa.float64()),
-                _f("min_x", pa.float64()), _f("min_y", pa.float64()), _f("min_z", pa.float64()),
-                _f("max_x", pa.float64()), _f("max_y", pa.float64()), _f("max_z", pa.float64()),
+                _f("cx", pa.float64()),
+                _f("cy", pa.float64()),
+                _f("cz", pa.float64()),
+                _f("min_x", pa.float64()),
+                _f("min_y", pa.float64()),
+                _f("min_z", pa.float64()),
+                _f("max_x", pa.float64()),
+                _f("max_y", pa.float64()),
+                _f("max_z", pa.float64()),
                 _f("n_observations", pa.int32()),
                 _f("class_name", pa.string(), nullable=True),
                 FP,
@@ -154,11 +180,15 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT_OPT, ENV, _f("log_id", pa.string(), nullable=True),
+                ROBOT_OPT,
+                ENV,
+                _f("log_id", pa.string(), nullable=True),
                 _f("map_version", pa.string()),
                 _f("layer", pa.string()),  # 'instance' | 'occupied' | 'free'
                 _f("voxel_size", pa.float32()),
-                _f("ix", pa.int32()), _f("iy", pa.int32()), _f("iz", pa.int32()),
+                _f("ix", pa.int32()),
+                _f("iy", pa.int32()),
+                _f("iz", pa.int32()),
                 _f("instance_id", pa.int32(), nullable=True),
                 # mean observed surface point of an instance voxel (sharper silhouettes)
                 _f("px", pa.float32(), nullable=True),
@@ -176,14 +206,19 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT, ENV, LOG, _f("map_version", pa.string()),
+                ROBOT,
+                ENV,
+                LOG,
+                _f("map_version", pa.string()),
                 _f("deblur", pa.string()),
                 _f("crop_id", pa.string()),
                 _f("frame_idx", pa.int32()),
                 _f("stamp_ns", pa.int64()),
                 _f("instance_id", pa.int32()),
-                _f("x0", pa.int32()), _f("y0", pa.int32()),
-                _f("x1", pa.int32()), _f("y1", pa.int32()),
+                _f("x0", pa.int32()),
+                _f("y0", pa.int32()),
+                _f("x1", pa.int32()),
+                _f("y1", pa.int32()),
                 _f("visible_px", pa.int32()),
                 _f("blur_score", pa.float32(), nullable=True),
                 _f("jpeg", pa.binary()),
@@ -198,12 +233,14 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT_OPT, ENV,
+                ROBOT_OPT,
+                ENV,
                 _f("photo_id", pa.string()),  # sha256 of the original file
                 _f("object_name", pa.string()),
                 _f("split", pa.string()),  # 'train' | 'query'
                 _f("source_path", pa.string()),
-                _f("width", pa.int32()), _f("height", pa.int32()),
+                _f("width", pa.int32()),
+                _f("height", pa.int32()),
                 _f("exif_orientation", pa.int32(), nullable=True),
                 _f("image_jpeg", pa.binary()),  # upright RGB
                 _f("original", pa.binary()),
@@ -219,7 +256,9 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT_OPT, ENV, _f("object_name", pa.string()),
+                ROBOT_OPT,
+                ENV,
+                _f("object_name", pa.string()),
                 _f("map_version", pa.string()),
                 _f("instance_id", pa.int32()),
                 _f("link_source", pa.string()),  # 'ground_truth' | 'retrieval' | 'manual'
@@ -235,7 +274,9 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT_OPT, ENV, _f("model_version", pa.string()),
+                ROBOT_OPT,
+                ENV,
+                _f("model_version", pa.string()),
                 _f("method", pa.string()),
                 _f("shots", pa.int32(), nullable=True),
                 _f("backbone", pa.string()),
@@ -258,7 +299,9 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT_OPT, ENV, _f("model_version", pa.string()),
+                ROBOT_OPT,
+                ENV,
+                _f("model_version", pa.string()),
                 _f("map_version", pa.string()),  # the map whose crops were embedded
                 _f("item_kind", pa.string()),  # 'crop' | 'photo'
                 _f("item_id", pa.string()),
@@ -274,7 +317,9 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT_OPT, ENV, _f("run_id", pa.string()),
+                ROBOT_OPT,
+                ENV,
+                _f("run_id", pa.string()),
                 _f("method", pa.string()),
                 _f("model_version", pa.string(), nullable=True),
                 _f("shots", pa.int32(), nullable=True),
@@ -296,7 +341,9 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT_OPT, ENV, _f("run_id", pa.string()),
+                ROBOT_OPT,
+                ENV,
+                _f("run_id", pa.string()),
                 _f("query_id", pa.string()),
                 _f("object_name", pa.string()),
                 _f("true_instance", pa.int32()),
@@ -315,13 +362,17 @@ _SPECS = [
         1,
         pa.schema(
             [
-                ROBOT_OPT, ENV, _f("run_id", pa.string()),
+                ROBOT_OPT,
+                ENV,
+                _f("run_id", pa.string()),
                 _f("method", pa.string()),
                 _f("shots", pa.int32(), nullable=True),
                 _f("deblur", pa.string()),
                 _f("n_queries", pa.int32()),
-                _f("sr", pa.float64()), _f("mrr", pa.float64()),
-                _f("mr", pa.float64()), _f("mean_rank", pa.float64()),
+                _f("sr", pa.float64()),
+                _f("mrr", pa.float64()),
+                _f("mr", pa.float64()),
+                _f("mean_rank", pa.float64()),
                 _f("n_tied_queries", pa.int32()),
                 FP,
             ]
@@ -334,7 +385,8 @@ _SPECS = [
         1,
         pa.schema(
             [
-                _f("robot_id", pa.string(), nullable=True), ENV,
+                _f("robot_id", pa.string(), nullable=True),
+                ENV,
                 _f("log_id", pa.string(), nullable=True),
                 _f("stage", pa.string()),
                 _f("partition_json", pa.string()),  # key values of the partitions it wrote

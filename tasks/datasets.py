@@ -1,4 +1,4 @@
-"""The data a training or evaluation run uses: an environment's current map, crops, photos, links."""
+"""The data a training or evaluation run uses: a map, its crops, photos and links."""
 
 from __future__ import annotations
 
@@ -27,11 +27,15 @@ def joined_fingerprints(table: pa.Table) -> str:
 
 def linked_photos_fingerprint(root: Path, env_id: str, map_version: str) -> str:
     """EnvData.fingerprints()["photos"] without reading the images."""
-    links = read_table(root, "photo_links", filters=[("env_id", "=", env_id),
-                                                     ("map_version", "=", map_version)],
-                       columns=["object_name"])
-    photos = read_table(root, "photos", filters=[("env_id", "=", env_id)],
-                        columns=["object_name", "fingerprint"])
+    links = read_table(
+        root,
+        "photo_links",
+        filters=[("env_id", "=", env_id), ("map_version", "=", map_version)],
+        columns=["object_name"],
+    )
+    photos = read_table(
+        root, "photos", filters=[("env_id", "=", env_id)], columns=["object_name", "fingerprint"]
+    )
     linked = photos.filter(pc.is_in(photos["object_name"], links["object_name"]))
     return joined_fingerprints(linked)
 
@@ -40,8 +44,9 @@ def current_map_version(root: Path, env_id: str, deblur: str = "none") -> str:
     """The newest map (built or imported) of the environment under this deblur option."""
     runs = read_table(root, "stage_runs", filters=[("env_id", "=", env_id)])
     best: tuple[int, str] | None = None
-    for r in runs.select(["stage", "status", "params_json", "partition_json", "finished_ns"]
-                         ).to_pylist():
+    for r in runs.select(
+        ["stage", "status", "params_json", "partition_json", "finished_ns"]
+    ).to_pylist():
         if r["stage"] not in MAP_STAGES or r["status"] == "failed":
             continue
         if json.loads(r["params_json"]).get("deblur", "none") != deblur:
@@ -50,8 +55,10 @@ def current_map_version(root: Path, env_id: str, deblur: str = "none") -> str:
         if version and (best is None or r["finished_ns"] > best[0]):
             best = (r["finished_ns"], version)
     if best is None:
-        raise DataError(f"environment {env_id!r} has no map with deblur={deblur!r}; "
-                        "run `bridgenav run` or `bridgenav import-crops` first")
+        raise DataError(
+            f"environment {env_id!r} has no map with deblur={deblur!r}; "
+            "run `bridgenav run` or `bridgenav import-crops` first"
+        )
     return best[1]
 
 
@@ -66,8 +73,11 @@ class EnvData:
     link_source: str
 
     def fingerprints(self) -> dict[str, str]:
-        return {"crops": joined_fingerprints(self.crops), "photos": joined_fingerprints(self.photos),
-                "links": json.dumps(self.links, sort_keys=True)}
+        return {
+            "crops": joined_fingerprints(self.crops),
+            "photos": joined_fingerprints(self.photos),
+            "links": json.dumps(self.links, sort_keys=True),
+        }
 
     def crop_images(self) -> list[np.ndarray]:
         return [decode_rgb(b) for b in self.crops["jpeg"].to_pylist()]
@@ -75,7 +85,8 @@ class EnvData:
     def photo_split(self, split: str, shots: int | None = None) -> pa.Table:
         """Photos of one split; with ``shots`` the first n per object in file-name order."""
         t = self.photos.filter(pc.equal(self.photos["split"], split)).sort_by(
-            [("object_name", "ascending"), ("source_path", "ascending")])
+            [("object_name", "ascending"), ("source_path", "ascending")]
+        )
         if shots is None:
             return t
         keep: list[int] = []
@@ -87,19 +98,30 @@ class EnvData:
         return t.take(pa.array(keep, pa.int64()))
 
 
-def load_env_data(root: Path, env_id: str, deblur: str = "none",
-                  map_version: str | None = None) -> EnvData:
+def load_env_data(
+    root: Path, env_id: str, deblur: str = "none", map_version: str | None = None
+) -> EnvData:
     version = map_version or current_map_version(root, env_id, deblur)
-    crops = read_table(root, "crops", filters=[("env_id", "=", env_id),
-                                               ("map_version", "=", version)])
+    crops = read_table(
+        root, "crops", filters=[("env_id", "=", env_id), ("map_version", "=", version)]
+    )
     if crops.num_rows == 0:
         raise DataError(f"map {version} of {env_id!r} has no crops")
-    links_t = read_table(root, "photo_links", filters=[("env_id", "=", env_id),
-                                                       ("map_version", "=", version)])
-    links = dict(zip(links_t["object_name"].to_pylist(), links_t["instance_id"].to_pylist(),
-                     strict=True))
+    links_t = read_table(
+        root, "photo_links", filters=[("env_id", "=", env_id), ("map_version", "=", version)]
+    )
+    links = dict(
+        zip(links_t["object_name"].to_pylist(), links_t["instance_id"].to_pylist(), strict=True)
+    )
     sources = sorted(set(links_t["link_source"].to_pylist()))
     photos = read_table(root, "photos", filters=[("env_id", "=", env_id)])
     photos = photos.filter(pc.is_in(photos["object_name"], pa.array(sorted(links), pa.string())))
-    return EnvData(env_id, version, deblur, crops.sort_by("crop_id"), photos, links,
-                   "+".join(sources) if sources else "none")
+    return EnvData(
+        env_id,
+        version,
+        deblur,
+        crops.sort_by("crop_id"),
+        photos,
+        links,
+        "+".join(sources) if sources else "none",
+    )

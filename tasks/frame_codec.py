@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -28,8 +28,9 @@ def decode_rgb(data: bytes) -> U8:
 
 
 def encode_rgb_png(rgb: U8) -> bytes:
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
-                           [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    ok, buf = cv2.imencode(
+        ".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 1]
+    )
     if not ok:
         raise ValueError("PNG encoding failed")
     return buf.tobytes()
@@ -67,7 +68,9 @@ def poses_by_frame(poses: pa.Table) -> dict[int, F64]:
     cols = poses.select(["frame_idx", "x", "y", "z", "qx", "qy", "qz", "qw"]).to_pydict()
     out: dict[int, F64] = {}
     for i, idx in enumerate(cols["frame_idx"]):
-        out[int(idx)] = pose7_to_matrix([cols[k][i] for k in ("x", "y", "z", "qx", "qy", "qz", "qw")])
+        out[int(idx)] = pose7_to_matrix(
+            [cols[k][i] for k in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+        )
     return out
 
 
@@ -86,8 +89,9 @@ def iter_frames(
     segment label images.
     """
     frames = frames.sort_by("frame_idx")
-    cols = frames.select(["frame_idx", "stamp_ns", "width", "height", "fx", "fy", "cx", "cy",
-                          "rgb", "depth_png"]).to_pydict()
+    cols = frames.select(
+        ["frame_idx", "stamp_ns", "width", "height", "fx", "fy", "cx", "cy", "rgb", "depth_png"]
+    ).to_pydict()
     pose_of = poses_by_frame(poses) if poses is not None else {}
     n = len(cols["frame_idx"])
 
@@ -98,11 +102,18 @@ def iter_frames(
         rgb = decode_rgb(rgb_bytes) if need_rgb else np.zeros((*shape, 3), np.uint8)
         lab = decode_labels(labels[idx]) if labels is not None and idx in labels else None
         return Frame(
-            frame_idx=idx, stamp_ns=int(cols["stamp_ns"][i]), rgb=rgb,
+            frame_idx=idx,
+            stamp_ns=int(cols["stamp_ns"][i]),
+            rgb=rgb,
             depth_m=decode_depth_m(cols["depth_png"][i], shape),
-            intrinsics=(float(cols["fx"][i]), float(cols["fy"][i]),
-                        float(cols["cx"][i]), float(cols["cy"][i])),
-            camera_to_world=pose_of.get(idx), labels=lab,
+            intrinsics=(
+                float(cols["fx"][i]),
+                float(cols["fy"][i]),
+                float(cols["cx"][i]),
+                float(cols["cy"][i]),
+            ),
+            camera_to_world=pose_of.get(idx),
+            labels=lab,
         )
 
     with ThreadPoolExecutor(max_workers=threads) as pool:
@@ -113,4 +124,3 @@ def iter_frames(
             if nxt < n:
                 window.append(pool.submit(load, nxt))
             yield frame
-

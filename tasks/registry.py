@@ -47,15 +47,21 @@ def register_model(root: Path, record: ModelRecord, state_dict: dict[str, torch.
     finally:
         tmp.unlink(missing_ok=True)
     row = {
-        "robot_id": pa.nulls(1, pa.string()), "env_id": [record.env_id],
-        "model_version": [record.model_version], "method": [record.method],
-        "shots": pa.array([record.shots], pa.int32()), "backbone": [record.backbone],
+        "robot_id": pa.nulls(1, pa.string()),
+        "env_id": [record.env_id],
+        "model_version": [record.model_version],
+        "method": [record.method],
+        "shots": pa.array([record.shots], pa.int32()),
+        "backbone": [record.backbone],
         "hyperparams_json": [json.dumps(record.hyperparams, sort_keys=True, default=str)],
         "seed": [record.seed],
         "input_fingerprints_json": [json.dumps(record.input_fingerprints, sort_keys=True)],
-        "code_version": [code_version()], "curve_json": [json.dumps(record.curve)],
-        "wall_s": [record.wall_s], "weights_path": [str(path.relative_to(root))],
-        "created_ns": [time.time_ns()], "fingerprint": [record.model_version],
+        "code_version": [code_version()],
+        "curve_json": [json.dumps(record.curve)],
+        "wall_s": [record.wall_s],
+        "weights_path": [str(path.relative_to(root))],
+        "created_ns": [time.time_ns()],
+        "fingerprint": [record.model_version],
     }
     write_partition(root, "models", pa.table(row), record.model_version)
     return path
@@ -63,8 +69,11 @@ def register_model(root: Path, record: ModelRecord, state_dict: dict[str, torch.
 
 def find_model(root: Path, env_id: str, model_version: str) -> dict[str, Any] | None:
     models = read_table(root, "models")
-    hit = models.filter(pc.and_(pc.equal(models["env_id"], env_id),
-                                pc.equal(models["model_version"], model_version)))
+    hit = models.filter(
+        pc.and_(
+            pc.equal(models["env_id"], env_id), pc.equal(models["model_version"], model_version)
+        )
+    )
     return hit.to_pylist()[0] if hit.num_rows else None
 
 

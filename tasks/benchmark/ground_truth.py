@@ -26,8 +26,9 @@ def read_ply_points(path: Path) -> NDArray[np.float32]:
     data = path.read_bytes()
     end = data.index(b"end_header\n") + len(b"end_header\n")
     header = data[:end].decode()
-    n = int(next(line.split()[2] for line in header.splitlines()
-                 if line.startswith("element vertex")))
+    n = int(
+        next(line.split()[2] for line in header.splitlines() if line.startswith("element vertex"))
+    )
     return np.frombuffer(data, dtype="<f4", count=3 * n, offset=end).reshape(n, 3)
 
 
@@ -58,11 +59,14 @@ class WorldTruth:
     def camera_positions(self) -> dict[int, NDArray[np.float64]]:
         """stamp_ns -> camera position in the world frame."""
         with (self.root / "gt" / "camera_poses.csv").open(newline="") as fh:
-            return {int(r["stamp_ns"]): np.array([float(r["m03"]), float(r["m13"]),
-                                                  float(r["m23"])]) for r in csv.DictReader(fh)}
+            return {
+                int(r["stamp_ns"]): np.array([float(r["m03"]), float(r["m13"]), float(r["m23"])])
+                for r in csv.DictReader(fh)
+            }
 
-    def voxels(self, voxel_size: float, map_t_world: NDArray[np.float64] | None = None
-               ) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    def voxels(
+        self, voxel_size: float, map_t_world: NDArray[np.float64] | None = None
+    ) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
         """Voxel indices of every object's surface samples (in the map's frame when a transform
         is given), with the object id of each."""
         ijk, ids = [], []
@@ -97,8 +101,7 @@ def map_from_world(truth: WorldTruth, poses: pa.Table) -> NDArray[np.float64]:
     return umeyama_se3(gt, est[keep])
 
 
-def match_map(truth: WorldTruth, voxels: pa.Table, poses: pa.Table | None = None
-              ) -> dict[str, Any]:
+def match_map(truth: WorldTruth, voxels: pa.Table, poses: pa.Table | None = None) -> dict[str, Any]:
     """Instance precision/recall/IoU against objects above 5 cm, and instance -> object id."""
     ijk, ids, size = instance_voxels(voxels)
     align = map_from_world(truth, poses) if poses is not None else None
@@ -106,7 +109,7 @@ def match_map(truth: WorldTruth, voxels: pa.Table, poses: pa.Table | None = None
     result = match_instances(ijk, ids, gt_ijk, gt_ids, size, min_extent_m=OBJECT_MIN_EXTENT_M)
     everything = match_instances(ijk, ids, gt_ijk, gt_ids, size)
     result["object_of_instance"] = {int(m): int(g) for m, g, _ in everything["matches"]}
-    result["n_instances"] = int(len(np.unique(ids)))
+    result["n_instances"] = len(np.unique(ids))
     result["n_objects"] = len(truth.objects)
     return result
 
@@ -115,12 +118,14 @@ def links_from_truth(truth: WorldTruth, object_of_instance: dict[int, int]) -> d
     """Target object name -> the map instance matched to it (benchmark mode)."""
     instance_of = {g: m for m, g in object_of_instance.items()}
     by_name = {o["name"]: int(o["id"]) for o in truth.objects}
-    return {name: instance_of[by_name[name]] for name in truth.targets
-            if by_name[name] in instance_of}
+    return {
+        name: instance_of[by_name[name]] for name in truth.targets if by_name[name] in instance_of
+    }
 
 
-def crop_label_accuracy(truth: WorldTruth, crops: pa.Table,
-                        object_of_instance: dict[int, int]) -> dict[str, Any]:
+def crop_label_accuracy(
+    truth: WorldTruth, crops: pa.Table, object_of_instance: dict[int, int]
+) -> dict[str, Any]:
     """Share of crops whose instance is the one matched to the object covering most of the box."""
     cols = crops.select(["stamp_ns", "instance_id", "x0", "y0", "x1", "y1"]).to_pydict()
     correct = 0
@@ -131,7 +136,7 @@ def crop_label_accuracy(truth: WorldTruth, crops: pa.Table,
             continue
         if frame not in masks:
             masks = {frame: truth.mask(frame)}
-        box = masks[frame][cols["y0"][i]:cols["y1"][i], cols["x0"][i]:cols["x1"][i]]
+        box = masks[frame][cols["y0"][i] : cols["y1"][i], cols["x0"][i] : cols["x1"][i]]
         ids = box[box >= 0]
         if ids.size == 0:
             continue

@@ -24,12 +24,19 @@ PAPER: dict[tuple[str, int | None, bool], tuple[float, float, float]] = {
 
 #: What `bridgenav benchmark` evaluates: (method, shots, deblurred).
 PROTOCOL: tuple[tuple[str, int | None, bool], ...] = (
-    ("sift", None, False), ("sift", None, True),
-    ("pretrained", None, False), ("pretrained", None, True),
-    ("simview", None, False), ("simview", None, True),
-    ("crossia", 5, False), ("crossia", 5, True), ("crossia_dann", 5, True),
-    ("crossia", 1, True), ("crossia", 3, True),
-    ("crossia_dann", 1, True), ("crossia_dann", 3, True),
+    ("sift", None, False),
+    ("sift", None, True),
+    ("pretrained", None, False),
+    ("pretrained", None, True),
+    ("simview", None, False),
+    ("simview", None, True),
+    ("crossia", 5, False),
+    ("crossia", 5, True),
+    ("crossia_dann", 5, True),
+    ("crossia", 1, True),
+    ("crossia", 3, True),
+    ("crossia_dann", 1, True),
+    ("crossia_dann", 3, True),
 )
 
 
@@ -40,18 +47,24 @@ def _fmt(x: float | None, digits: int = 3) -> str:
 def benchmark_markdown(rows: list[dict[str, Any]], deblur_method: str) -> str:
     """Rows: method, shots, deblurred, sr, mrr, mr, mean_rank, n_queries, train_s, eval_s."""
     lines = [
-        f"| method | shots | deblur | SR | MRR | MR | mean rank | queries | paper SR | paper MRR "
-        f"| paper MR | train s | eval s |",
+        "| method | shots | deblur | SR | MRR | MR | mean rank | queries | paper SR | paper MRR "
+        "| paper MR | train s | eval s |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        paper = PAPER.get((r["method"], r["shots"] if r["method"] in ("crossia", "crossia_dann")
-                           else None, r["deblurred"]))
+        paper = PAPER.get(
+            (
+                r["method"],
+                r["shots"] if r["method"] in ("crossia", "crossia_dann") else None,
+                r["deblurred"],
+            )
+        )
         p_sr, p_mrr, p_mr = paper if paper else (None, None, None)
         lines.append(
             f"| {REPORT_NAMES.get(r['method'], r['method'])} | {r['shots'] or '-'} | "
             f"{deblur_method if r['deblurred'] else 'no'} | {_fmt(r['sr'])} | {_fmt(r['mrr'])} | "
             f"{_fmt(r['mr'], 2)} | {_fmt(r['mean_rank'], 2)} | {r['n_queries']} | {_fmt(p_sr)} | "
             f"{_fmt(p_mrr)} | {_fmt(p_mr, 2)} | {_fmt(r.get('train_s'), 0)} | "
-            f"{_fmt(r.get('eval_s'), 1)} |")
+            f"{_fmt(r.get('eval_s'), 1)} |"
+        )
     return "\n".join(lines)

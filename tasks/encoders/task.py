@@ -19,8 +19,9 @@ from tasks.warehouse.stages import StageKey, run_stage
 
 
 @task(name="embed", cache_policy=NO_CACHE)
-def embed_task(warehouse: Path, env_id: str, model_version: str, deblur: str,
-               force: bool, progress: bool) -> dict[str, Any]:
+def embed_task(
+    warehouse: Path, env_id: str, model_version: str, deblur: str, force: bool, progress: bool
+) -> dict[str, Any]:
     data = load_env_data(warehouse, env_id, deblur)
     encoder, size, weights_fp = encoder_for(warehouse, env_id, model_version)
     values = {"env_id": env_id, "model_version": model_version, "map_version": data.map_version}
@@ -32,19 +33,41 @@ def embed_task(warehouse: Path, env_id: str, model_version: str, deblur: str,
         ids = data.crops["crop_id"].to_pylist() + data.photos["photo_id"].to_pylist()
         n = len(ids)
         flat = pa.array(np.ascontiguousarray(vecs).reshape(-1), pa.float32())
-        table = pa.table({
-            "robot_id": pa.nulls(n, pa.string()), "env_id": [env_id] * n,
-            "model_version": [model_version] * n, "map_version": [data.map_version] * n,
-            "item_kind": ["crop"] * len(crops) + ["photo"] * len(photos), "item_id": ids,
-            "vector": pa.ListArray.from_arrays(
-                pa.array(np.arange(0, n + 1) * vecs.shape[1], pa.int32()), flat),
-            "fingerprint": [fp] * n,
-        })
-        return {"embeddings": table}, {"crops": len(crops), "photos": len(photos), "dim":
-                                       int(vecs.shape[1])}
+        table = pa.table(
+            {
+                "robot_id": pa.nulls(n, pa.string()),
+                "env_id": [env_id] * n,
+                "model_version": [model_version] * n,
+                "map_version": [data.map_version] * n,
+                "item_kind": ["crop"] * len(crops) + ["photo"] * len(photos),
+                "item_id": ids,
+                "vector": pa.ListArray.from_arrays(
+                    pa.array(np.arange(0, n + 1) * vecs.shape[1], pa.int32()), flat
+                ),
+                "fingerprint": [fp] * n,
+            }
+        )
+        return {"embeddings": table}, {
+            "crops": len(crops),
+            "photos": len(photos),
+            "dim": int(vecs.shape[1]),
+        }
 
-    outcome = run_stage(warehouse, EMBED, StageKey(env_id), inputs={**data.fingerprints(),
-                        "weights": weights_fp}, params={"size": size, "deblur": deblur},
-                        seed=None, compute=compute, force=force, partition=values)
-    return {"fingerprint": outcome.fingerprint, "cached": outcome.cached,
-            "map_version": data.map_version, "rows": outcome.n_rows, **outcome.detail}
+    outcome = run_stage(
+        warehouse,
+        EMBED,
+        StageKey(env_id),
+        inputs={**data.fingerprints(), "weights": weights_fp},
+        params={"size": size, "deblur": deblur},
+        seed=None,
+        compute=compute,
+        force=force,
+        partition=values,
+    )
+    return {
+        "fingerprint": outcome.fingerprint,
+        "cached": outcome.cached,
+        "map_version": data.map_version,
+        "rows": outcome.n_rows,
+        **outcome.detail,
+    }

@@ -36,14 +36,19 @@ def _hyper(row: dict[str, Any], key: str, default: Any) -> Any:
     return json.loads(row["hyperparams_json"]).get(key, default)
 
 
-def read_embeddings(warehouse: Path, env_id: str, model_version: str, map_version: str
-                    ) -> dict[str, np.ndarray]:
+def read_embeddings(
+    warehouse: Path, env_id: str, model_version: str, map_version: str
+) -> dict[str, np.ndarray]:
     """item_id -> unit vector for one model and map."""
-    t = read_partition(warehouse, "embeddings", {"env_id": env_id, "model_version": model_version,
-                                                 "map_version": map_version})
+    t = read_partition(
+        warehouse,
+        "embeddings",
+        {"env_id": env_id, "model_version": model_version, "map_version": map_version},
+    )
     if t.num_rows == 0:
-        raise FileNotFoundError(f"no embeddings of {model_version} for map {map_version}; "
-                                "run `bridgenav embed` first")
+        raise FileNotFoundError(
+            f"no embeddings of {model_version} for map {map_version}; run `bridgenav embed` first"
+        )
     dim = len(t["vector"][0].as_py())
     flat = t["vector"].combine_chunks().flatten().to_numpy().reshape(-1, dim)
     return dict(zip(t["item_id"].to_pylist(), flat, strict=True))

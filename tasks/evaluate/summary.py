@@ -30,12 +30,15 @@ def results_rows(root: Path, env_id: str, run_ids: list[str] | None = None) -> l
 
 
 def results_markdown(rows: list[dict[str, Any]]) -> str:
-    head = ("| method | shots | deblur | queries | SR | MRR | MR | mean rank | tied | links |\n"
-            "|---|---|---|---|---|---|---|---|---|---|")
+    head = (
+        "| method | shots | deblur | queries | SR | MRR | MR | mean rank | tied | links |\n"
+        "|---|---|---|---|---|---|---|---|---|---|"
+    )
     lines = [head]
     for r in rows:
         lines.append(
             f"| {REPORT_NAMES.get(r['method'], r['method'])} | {r['shots'] or '-'} | "
             f"{r['deblur']} | {r['n_queries']} | {r['sr']:.3f} | {r['mrr']:.3f} | {r['mr']:.2f} | "
-            f"{r['mean_rank']:.2f} | {r['n_tied_queries']} | {r['link_source']} |")
+            f"{r['mean_rank']:.2f} | {r['n_tied_queries']} | {r['link_source']} |"
+        )
     return "\n".join(lines)

@@ -32,8 +32,15 @@ def query_set(data: EnvData) -> tuple[pa.Table, np.ndarray]:
     return q, np.array([data.links[n] for n in q["object_name"].to_pylist()], np.int32)
 
 
-def similarity(warehouse: Path, data: EnvData, queries: pa.Table, method: str,
-               model_version: str | None, sift_keypoints: int, progress: bool) -> np.ndarray:
+def similarity(
+    warehouse: Path,
+    data: EnvData,
+    queries: pa.Table,
+    method: str,
+    model_version: str | None,
+    sift_keypoints: int,
+    progress: bool,
+) -> np.ndarray:
     if method == "sift":
         crops = [decode_rgb(b) for b in data.crops["jpeg"].to_pylist()]
         photos = [decode_rgb(b) for b in queries["image_jpeg"].to_pylist()]
@@ -45,43 +52,87 @@ def similarity(warehouse: Path, data: EnvData, queries: pa.Table, method: str,
 
 
 @task(name="evaluate", cache_policy=NO_CACHE)
-def evaluate_task(warehouse: Path, env_id: str, method: str, model_version: str | None,
-                  shots: int | None, deblur: str, sift_keypoints: int, force: bool,
-                  progress: bool) -> dict[str, Any]:
+def evaluate_task(
+    warehouse: Path,
+    env_id: str,
+    method: str,
+    model_version: str | None,
+    shots: int | None,
+    deblur: str,
+    sift_keypoints: int,
+    force: bool,
+    progress: bool,
+) -> dict[str, Any]:
     data = load_env_data(warehouse, env_id, deblur)
     queries, truth = query_set(data)
     inputs = {**data.fingerprints(), "model": model_version or method}
-    params = {"method": method, "deblur": deblur, "shots": shots,
-              **({"sift_keypoints": sift_keypoints} if method == "sift" else {})}
+    params = {
+        "method": method,
+        "deblur": deblur,
+        "shots": shots,
+        **({"sift_keypoints": sift_keypoints} if method == "sift" else {}),
+    }
     run_id = f"{method}-{stage_fingerprint(EVALUATE, inputs, params, 0)[:12]}"
     values = {"env_id": env_id, "run_id": run_id}
     names = {v: k for k, v in data.links.items()}
 
     def compute(fp: str) -> tuple[dict[str, pa.Table], dict[str, Any]]:
         t0 = time.perf_counter()
-        sim = similarity(warehouse, data, queries, method, model_version, sift_keypoints,
-                         progress)
+        sim = similarity(warehouse, data, queries, method, model_version, sift_keypoints, progress)
         t1 = time.perf_counter()
         con = duckdb.connect()
-        ranks = rank_queries(sim, data.crops["instance_id"].to_numpy().astype(np.int32), truth,
-                             queries["photo_id"].to_pylist(), con=con)
+        ranks = rank_queries(
+            sim,
+            data.crops["instance_id"].to_numpy().astype(np.int32),
+            truth,
+            queries["photo_id"].to_pylist(),
+            con=con,
+        )
         metrics = metrics_from_ranks(ranks, con=con)
         con.close()
         info = EvalRunInfo(
-            env_id=env_id, run_id=run_id, method=method, deblur=deblur,
-            link_source=data.link_source.split("+")[0] if data.link_source != "none"
+            env_id=env_id,
+            run_id=run_id,
+            method=method,
+            deblur=deblur,
+            link_source=data.link_source.split("+")[0]
+            if data.link_source != "none"
             else "ground_truth",
-            map_version=data.map_version, code_version=code_version(), seed=0,
-            created_ns=time.time_ns(), fingerprint=fp, model_version=model_version,
-            shots=shots, input_fingerprints=inputs,
+            map_version=data.map_version,
+            code_version=code_version(),
+            seed=0,
+            created_ns=time.time_ns(),
+            fingerprint=fp,
+            model_version=model_version,
+            shots=shots,
+            input_fingerprints=inputs,
         )
         tables = build_eval_tables(info, ranks, metrics, object_names=names)
-        detail = {**metrics, "similarity_s": round(t1 - t0, 2),
-                  "ranking_s": round(time.perf_counter() - t1, 2)}
+        detail = {
+            **metrics,
+            "similarity_s": round(t1 - t0, 2),
+            "ranking_s": round(time.perf_counter() - t1, 2),
+        }
         return tables, detail
 
-    outcome = run_stage(warehouse, EVALUATE, StageKey(env_id), inputs=inputs, params=params,
-                        seed=0, compute=compute, force=force, partition=values)
-    return {"run_id": run_id, "cached": outcome.cached, "method": method,
-            "model_version": model_version, "shots": shots, "deblur": deblur,
-            "link_source": data.link_source, **outcome.detail}
+    outcome = run_stage(
+        warehouse,
+        EVALUATE,
+        StageKey(env_id),
+        inputs=inputs,
+        params=params,
+        seed=0,
+        compute=compute,
+        force=force,
+        partition=values,
+    )
+    return {
+        "run_id": run_id,
+        "cached": outcome.cached,
+        "method": method,
+        "model_version": model_version,
+        "shots": shots,
+        "deblur": deblur,
+        "link_source": data.link_source,
+        **outcome.detail,
+    }

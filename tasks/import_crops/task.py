@@ -29,11 +29,26 @@ def import_crops_task(warehouse: Path, env_id: str, folder: Path, force: bool) -
         imported = import_crop_dataset(folder, env_id, stage_fp)
         photos_seen.update(merge_photos(warehouse, env_id, imported.photos))
         n_inst = len(imported.instance_names)
-        return ({"crops": imported.crops, "photo_links": imported.links},
-                {"instances": n_inst, "photos": imported.photos.num_rows})
+        return (
+            {"crops": imported.crops, "photo_links": imported.links},
+            {"instances": n_inst, "photos": imported.photos.num_rows},
+        )
 
-    outcome = run_stage(warehouse, IMPORT_CROPS, StageKey(env_id, None, values["log_id"]),
-                        inputs=inputs, params=params, seed=None, compute=compute, force=force,
-                        partition=values)
-    return {"map_version": version, "cached": outcome.cached, "rows": outcome.n_rows,
-            **outcome.detail, **({"photos_added": photos_seen["added"]} if photos_seen else {})}
+    outcome = run_stage(
+        warehouse,
+        IMPORT_CROPS,
+        StageKey(env_id, None, values["log_id"]),
+        inputs=inputs,
+        params=params,
+        seed=None,
+        compute=compute,
+        force=force,
+        partition=values,
+    )
+    return {
+        "map_version": version,
+        "cached": outcome.cached,
+        "rows": outcome.n_rows,
+        **outcome.detail,
+        **({"photos_added": photos_seen["added"]} if photos_seen else {}),
+    }

@@ -29,11 +29,22 @@ def ingest_task(
         return {"frames": result.frames, "scans": result.scans}, asdict(result.report)
 
     outcome = run_stage(
-        warehouse, INGEST, StageKey(entry.env_id, entry.robot_id, entry.log_id),
-        inputs=inputs, params=_params(opts), seed=None, compute=compute, force=force,
+        warehouse,
+        INGEST,
+        StageKey(entry.env_id, entry.robot_id, entry.log_id),
+        inputs=inputs,
+        params=_params(opts),
+        seed=None,
+        compute=compute,
+        force=force,
     )
-    return {"fingerprint": outcome.fingerprint, "cached": outcome.cached,
-            "rows": outcome.n_rows, "wall_s": round(outcome.wall_s, 3), **outcome.detail}
+    return {
+        "fingerprint": outcome.fingerprint,
+        "cached": outcome.cached,
+        "rows": outcome.n_rows,
+        "wall_s": round(outcome.wall_s, 3),
+        **outcome.detail,
+    }
 
 
 def _params(opts: IngestOptions) -> dict[str, Any]:

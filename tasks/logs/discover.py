@@ -12,7 +12,8 @@ MANIFEST_NAME = "manifest.csv"
 def _is_log(path: Path) -> bool:
     if path.is_file():
         return path.suffix in {".bag", ".mcap", ".db3"} and not (
-            path.suffix == ".db3" and (path.parent / "metadata.yaml").exists())
+            path.suffix == ".db3" and (path.parent / "metadata.yaml").exists()
+        )
     return (
         (path / "metadata.yaml").is_file()
         or any(path.glob("frame-*.color.*"))
@@ -20,8 +21,9 @@ def _is_log(path: Path) -> bool:
     )
 
 
-def discover_logs(folder: Path, robot_id: str | None = None, env_id: str | None = None
-                  ) -> list[LogEntry]:
+def discover_logs(
+    folder: Path, robot_id: str | None = None, env_id: str | None = None
+) -> list[LogEntry]:
     """Logs in ``folder`` (not recursing into a log): ``manifest.csv`` there names their ids;
     logs it does not list get the given or default ids."""
     if not folder.is_dir():

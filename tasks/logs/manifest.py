@@ -58,8 +58,9 @@ def read_manifest(path: Path) -> list[LogEntry]:
                     path=log,
                     robot_id=_check_id("robot_id", row["robot_id"].strip(), where),
                     env_id=_check_id("env_id", row["env_id"].strip(), where),
-                    log_id=_check_id("log_id", (row.get("log_id") or "").strip()
-                                     or log_id_for(log), where),
+                    log_id=_check_id(
+                        "log_id", (row.get("log_id") or "").strip() or log_id_for(log), where
+                    ),
                 )
             )
     return entries

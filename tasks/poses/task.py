@@ -30,9 +30,19 @@ def poses_task(
         return {"poses": poses}, asdict(report)
 
     outcome = run_stage(
-        warehouse, POSES, StageKey(entry.env_id, entry.robot_id, entry.log_id),
-        inputs={"frames": frames_fp}, params=config.model_dump(), seed=None,
-        compute=compute, force=force,
+        warehouse,
+        POSES,
+        StageKey(entry.env_id, entry.robot_id, entry.log_id),
+        inputs={"frames": frames_fp},
+        params=config.model_dump(),
+        seed=None,
+        compute=compute,
+        force=force,
     )
-    return {"fingerprint": outcome.fingerprint, "cached": outcome.cached,
-            "rows": outcome.n_rows, "wall_s": round(outcome.wall_s, 3), **outcome.detail}
+    return {
+        "fingerprint": outcome.fingerprint,
+        "cached": outcome.cached,
+        "rows": outcome.n_rows,
+        "wall_s": round(outcome.wall_s, 3),
+        **outcome.detail,
+    }

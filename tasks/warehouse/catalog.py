@@ -37,12 +37,12 @@ def duckdb_type(t: pa.DataType) -> str:
 
 def view_sql(root: Path, spec: TableSpec) -> str:
     d = table_dir(root, spec.name)
-    cols = ", ".join(
-        f"CAST(NULL AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema
-    )
+    cols = ", ".join(f"CAST(NULL AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema)
     if d.is_dir() and any(d.rglob("part-*.parquet")):
         glob = (d / "**" / "part-*.parquet").as_posix().replace("'", "''")
-        casts = ", ".join(f"CAST({f.name} AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema)
+        casts = ", ".join(
+            f"CAST({f.name} AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema
+        )
         return (
             f"CREATE OR REPLACE VIEW {spec.name} AS SELECT {casts} FROM "
             f"read_parquet('{glob}', hive_partitioning = false, union_by_name = true)"

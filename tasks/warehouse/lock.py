@@ -16,8 +16,9 @@ class WarehouseBusy(RuntimeError):
     pass
 
 
-def acquire_writer_lock(root: Path, wait: bool = True, poll_s: float = 2.0,
-                        timeout_s: float | None = None) -> None:
+def acquire_writer_lock(
+    root: Path, wait: bool = True, poll_s: float = 2.0, timeout_s: float | None = None
+) -> None:
     """Block (or refuse, with ``wait=False``) while another process writes to ``root``.
 
     The lock is released when the process exits, however it exits, so a killed run never

@@ -124,14 +124,20 @@ def run_stage(
     """
     started = time.time_ns()
     fp = stage_fingerprint(spec, inputs, params, seed)
-    values = dict(partition) if partition is not None else {
-        "env_id": key.env_id, "log_id": key.log_id}
+    values = (
+        dict(partition) if partition is not None else {"env_id": key.env_id, "log_id": key.log_id}
+    )
     if not force and is_cached(root, spec, [values], fp):
         outcome = StageOutcome(spec.name, fp, cached=True)
     else:
         tables, detail = compute(fp)
-        meta = {"inputs": dict(inputs), "params": dict(params), "seed": seed,
-                "code_version": code_version(), "stage": spec.name}
+        meta = {
+            "inputs": dict(inputs),
+            "params": dict(params),
+            "seed": seed,
+            "code_version": code_version(),
+            "stage": spec.name,
+        }
         n_rows = 0
         for name in spec.outputs:
             table = tables[name]
@@ -145,8 +151,10 @@ def run_stage(
 
 def last_run_fingerprint(root: Path, env_id: str, stage: str) -> str | None:
     """Fingerprint of the newest successful run of an environment-level stage."""
-    runs = read_table(root, "stage_runs", filters=[("env_id", "=", env_id),
-                                                   ("stage", "=", stage)])
-    done = [r for r in runs.select(["status", "finished_ns", "fingerprint"]).to_pylist()
-            if r["status"] in ("done", "cached")]
+    runs = read_table(root, "stage_runs", filters=[("env_id", "=", env_id), ("stage", "=", stage)])
+    done = [
+        r
+        for r in runs.select(["status", "finished_ns", "fingerprint"]).to_pylist()
+        if r["status"] in ("done", "cached")
+    ]
     return max(done, key=lambda r: r["finished_ns"])["fingerprint"] if done else None

@@ -76,8 +76,10 @@ def write_partition(
     final = out_dir / name
     meta = {
         b"bridgenav.fingerprint": fingerprint.encode(),
-        **{f"bridgenav.{k}".encode(): json.dumps(v, default=str).encode()
-           for k, v in (metadata or {}).items()},
+        **{
+            f"bridgenav.{k}".encode(): json.dumps(v, default=str).encode()
+            for k, v in (metadata or {}).items()
+        },
     }
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta})
     tmp = out_dir / f".{name}.{uuid.uuid4().hex}.tmp"
