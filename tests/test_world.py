@@ -116,3 +116,35 @@ def test_odometry_and_effects_switch_off(tmp_path: Path) -> None:
         depth = np.frombuffer(reader.deserialize(raw, conn.msgtype).data, "<u2")
     # without noise every depth in range is an exact render; some pixels are still out of range
     assert depth.max() <= 4500 and (depth > 0).mean() > 0.5
+
+
+def _gt_camera_stamps(world_dir: Path) -> list[int]:
+    lines = (world_dir / "gt" / "camera_poses.csv").read_text().splitlines()[1:]
+    return [int(line.split(",")[1]) for line in lines]
+
+
+def test_ingest_reads_every_frame_of_each_log_format(world: WorldSummary) -> None:
+    from tasks.ingest import IngestOptions, LogMeta, ingest_log
+
+    stamps = _gt_camera_stamps(world.out_dir)
+    for fmt, path in world.logs.items():
+        result = ingest_log(path, LogMeta("r", "e", fmt), IngestOptions(), "fp")
+        assert result.frames.column("stamp_ns").to_pylist() == stamps, fmt
+        assert result.report.n_scans == world.topics["/lidar/points"]
+        assert result.frames.column("odom_source").null_count == 0
+
+
+def test_without_odometry_kiss_icp_on_the_lidar_tracks_the_camera(tmp_path: Path) -> None:
+    from tasks.ingest import IngestOptions, LogMeta, ingest_log
+    from tasks.poses import PoseConfig, estimate_poses, trajectory_matrices
+    from tasks.transforms import ate_rmse
+
+    s = generate_world(tmp_path / "w", seed=SEED, small=True, odometry=False, progress=False)
+    ingested = ingest_log(s.logs["ros1"], LogMeta("r", "e", "l"), IngestOptions(), "fp")
+    assert ingested.frames.column("stamp_ns").to_pylist() == _gt_camera_stamps(s.out_dir)
+    assert ingested.frames.column("odom_pose").null_count == ingested.frames.num_rows
+    poses, report = estimate_poses(ingested.frames, ingested.scans, PoseConfig(), "fp")
+    assert report.method == "kiss_icp_lidar" and report.n_failed_steps == 0
+    rows = (s.out_dir / "gt" / "camera_poses.csv").read_text().splitlines()[1:]
+    reference = np.array([[float(v) for v in r.split(",")[2:]] for r in rows]).reshape(-1, 4, 4)
+    assert ate_rmse(trajectory_matrices(poses), reference) < 0.05

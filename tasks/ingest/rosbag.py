@@ -232,12 +232,14 @@ def _result(future: Future[Any], topic: str, health: TopicHealth) -> Any | None:
 
 
 def _pose(
-    tf: TfBuffer, world: str, camera: str, stamp: int, tol: int
+    tf: TfBuffer, world: str, camera: str, stamp: int, tol: int, allow_static: bool
 ) -> tuple[Pose7 | None, str | None]:
     found = tf.lookup(world, camera, stamp, tol)
     if found is None:
         return None, None
     matrix, sources = found
+    if sources <= {"static"} and not allow_static:
+        return None, None  # a static chain (base -> camera) says nothing about motion
     return matrix_to_pose7(matrix), "odometry" if "odometry" in sources else "tf"
 
 
@@ -293,7 +295,8 @@ def ingest_bag(path: Path, kind: str, options: IngestOptions, progress: bool) ->
             continue
         pose, source = (None, None)
         if world is not None:
-            pose, source = _pose(index.tf, world, camera, stamp, options.odom_tolerance_ns)
+            pose, source = _pose(index.tf, world, camera, stamp, options.odom_tolerance_ns,
+                                 allow_static=options.world_frame is not None)
             if source is None:
                 skipped["no_pose_within_tolerance"] += 1
             else:
