@@ -101,7 +101,13 @@ def world(
         odometry=odometry,
         lidar=lidar,
     )
-    _print_json(summary)
+    _print_json({
+        "out_dir": summary.out_dir, "seed": summary.seed, "small": summary.small,
+        "objects": summary.n_objects, "targets": summary.targets, "frames": summary.n_frames,
+        "lidar_scans": summary.n_scans, "odometry": summary.n_odom,
+        "train_photos": summary.n_train_photos, "query_photos": summary.n_query_photos,
+        "logs": summary.logs, "topics": summary.topics, "elapsed_s": round(summary.elapsed_s, 1),
+    })
 
 
 @app.command()
