@@ -25,7 +25,7 @@ from tasks.photos.links import (
     links_table,
     read_link_overrides,
 )
-from tasks.warehouse.fingerprint import fingerprint_file, fingerprint_json
+from tasks.warehouse.fingerprint import fingerprint_file, fingerprint_json, source_fingerprint
 from tasks.warehouse.stages import (
     StageKey,
     StageOutcome,
@@ -87,6 +87,7 @@ def link_photos_task(
         "photos": sorted(set(photos["fingerprint"].to_pylist())),
         "truth": fingerprint_file(ground_truth / "gt" / "objects.json") if ground_truth else None,
         "overrides": fingerprint_file(overrides) if overrides else None,
+        "code": source_fingerprint("tasks/photos", "tasks/benchmark"),
     }
     input_fp = fingerprint_json(inputs)
     values = {"env_id": env_id, "map_version": map_version}
@@ -108,6 +109,12 @@ def link_photos_task(
         links, unlinked = retrieval_links(warehouse, env_id, map_version, margin)
     if overrides is not None:
         links = apply_overrides(links, read_link_overrides(overrides))
+    # An instance no frame shows large enough has no crops: nothing to retrieve it by.
+    cropped = set(read_table(warehouse, "crops", filters=[("env_id", "=", env_id),
+                                                          ("map_version", "=", map_version)],
+                             columns=["instance_id"])["instance_id"].to_pylist())
+    without = [lk.object_name for lk in links if lk.instance_id not in cropped]
+    links = [lk for lk in links if lk.instance_id in cropped]
     fp = fingerprint_json([(lk.object_name, lk.instance_id, lk.link_source) for lk in links])
     write_partition(
         warehouse, "photo_links", links_table(links, env_id, map_version, fp), fp, values=values
@@ -117,6 +124,7 @@ def link_photos_task(
         "map_version": map_version,
         "linked": len(links),
         "unlinked": sorted(unlinked),
+        "linked_instance_without_crops": sorted(without),
         "link_source": sources,
         "cached": False,
     }
