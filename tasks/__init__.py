@@ -1,1 +1,1 @@
-"""Stage logic of bridgenav as plain, typed functions; Prefect wrappers live in each stage's task module."""
+"""Stage logic as plain, typed functions; each stage's task module wraps it for Prefect."""

@@ -107,7 +107,9 @@ def ate_rmse(estimated: F64, reference: F64) -> float:
     est = np.asarray(estimated)[:, :3, 3]
     ref = np.asarray(reference)[:, :3, 3]
     if len(est) != len(ref) or len(est) < 3:
-        raise ValueError(f"ATE needs two equal trajectories of >= 3 poses, got {len(est)}/{len(ref)}")
+        raise ValueError(
+            f"ATE needs two equal trajectories of >= 3 poses, got {len(est)}/{len(ref)}"
+        )
     a = umeyama_se3(est, ref)
     aligned = est @ a[:3, :3].T + a[:3, 3]
     return float(np.sqrt(np.mean(np.sum((aligned - ref) ** 2, axis=1))))

@@ -67,10 +67,4 @@ def crops_task(
         force=force,
         partition=values,
     )
-    return {
-        "fingerprint": outcome.fingerprint,
-        "cached": outcome.cached,
-        "rows": outcome.n_rows,
-        "wall_s": round(outcome.wall_s, 3),
-        **outcome.detail,
-    }
+    return outcome.summary()

@@ -103,12 +103,7 @@ def deblur_task(
         force=force,
         partition=values,
     )
-    return {
-        "fingerprint": outcome.fingerprint,
-        "cached": outcome.cached,
-        "rows": outcome.n_rows,
-        "wall_s": round(outcome.wall_s, 3),
-    }
+    return outcome.summary()
 
 
 def deblur_frames(

@@ -64,10 +64,4 @@ def embed_task(
         force=force,
         partition=values,
     )
-    return {
-        "fingerprint": outcome.fingerprint,
-        "cached": outcome.cached,
-        "map_version": data.map_version,
-        "rows": outcome.n_rows,
-        **outcome.detail,
-    }
+    return outcome.summary(map_version=data.map_version)

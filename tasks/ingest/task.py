@@ -38,13 +38,7 @@ def ingest_task(
         compute=compute,
         force=force,
     )
-    return {
-        "fingerprint": outcome.fingerprint,
-        "cached": outcome.cached,
-        "rows": outcome.n_rows,
-        "wall_s": round(outcome.wall_s, 3),
-        **outcome.detail,
-    }
+    return outcome.summary()
 
 
 def _params(opts: IngestOptions) -> dict[str, Any]:

@@ -65,11 +65,4 @@ def map_task(
         force=force,
         partition=values,
     )
-    return {
-        "fingerprint": outcome.fingerprint,
-        "cached": outcome.cached,
-        "map_version": version,
-        "rows": outcome.n_rows,
-        "wall_s": round(outcome.wall_s, 3),
-        **outcome.detail,
-    }
+    return outcome.summary(map_version=version)

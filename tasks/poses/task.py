@@ -39,10 +39,4 @@ def poses_task(
         compute=compute,
         force=force,
     )
-    return {
-        "fingerprint": outcome.fingerprint,
-        "cached": outcome.cached,
-        "rows": outcome.n_rows,
-        "wall_s": round(outcome.wall_s, 3),
-        **outcome.detail,
-    }
+    return outcome.summary()

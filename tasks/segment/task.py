@@ -64,10 +64,4 @@ def segment_task(
         force=force,
         partition=values,
     )
-    return {
-        "fingerprint": outcome.fingerprint,
-        "cached": outcome.cached,
-        "rows": outcome.n_rows,
-        "wall_s": round(outcome.wall_s, 3),
-        **outcome.detail,
-    }
+    return outcome.summary()

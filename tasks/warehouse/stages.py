@@ -45,6 +45,11 @@ class StageOutcome:
     wall_s: float = 0.0
     detail: dict[str, Any] = field(default_factory=dict)
 
+    def summary(self, **extra: Any) -> dict[str, Any]:
+        """What a task returns to its flow: cache state, size, time and the stage's details."""
+        return {"fingerprint": self.fingerprint, "cached": self.cached, "rows": self.n_rows,
+                "wall_s": round(self.wall_s, 3), **extra, **self.detail}
+
 
 def stage_fingerprint(
     spec: StageSpec, inputs: Mapping[str, str], params: Mapping[str, Any], seed: int | None
