@@ -180,7 +180,7 @@ def test_report_has_metrics_sections_and_embedded_images(warehouse: Path) -> Non
     for number in ("0.333", "0.444", "0.667", "0.778", "1.000", "0.988", "1.013", "1.286", "12.5"):
         assert f">{number}<" in html, number
     assert "0.111" not in html and "sift-old" not in html
-    for label in ("SIFT matching", "SimSiam (pre-trained)", "CrossIA", "ground_truth"):
+    for label in ("SIFT matching", "Pretrained encoder (ImageNet)", "CrossIA", "ground_truth"):
         assert label in html
     for anchor in ("metrics", "curves", "latent", "retrieval", "map", "quality"):
         assert f'<section id="{anchor}">' in html

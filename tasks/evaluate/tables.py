@@ -13,7 +13,7 @@ from tasks.evaluate.ranking import Metrics
 
 METHODS = ("pretrained", "sift", "simview", "crossia", "crossia_dann")
 REPORT_NAMES = {
-    "pretrained": "SimSiam (pre-trained)",
+    "pretrained": "Pretrained encoder (ImageNet)",
     "sift": "SIFT matching",
     "simview": "SimView",
     "crossia": "CrossIA",
