@@ -51,33 +51,13 @@ def photos_add_task(warehouse: Path, env_id: str, folder: Path) -> dict[str, Any
     started = time.time_ns()
     folder_fp = fingerprint_paths([folder])
     if last_run_fingerprint(warehouse, env_id, "photos") == folder_fp:
-        outcome = StageOutcome("photos", folder_fp, cached=True)
-        record_stage_run(
-            warehouse,
-            StageKey(env_id),
-            outcome,
-            {"folder": str(folder)},
-            {"folder": folder_fp},
-            None,
-            started,
-            partition={"env_id": env_id},
-        )
-        return {"fingerprint": folder_fp, "added": 0, "cached": True}
-    entries = scan_photo_folder(folder)
-    built = photos_table(entries, env_id, fingerprint="", added_ns=started)
-    counts = merge_photos(warehouse, env_id, built.table)
-    detail = {**counts, "duplicates_in_folder": [str(p) for p in built.duplicates]}
-    outcome = StageOutcome(
-        "photos", folder_fp, cached=counts["added"] == 0, n_rows=counts["added"], detail=detail
-    )
-    record_stage_run(
-        warehouse,
-        StageKey(env_id),
-        outcome,
-        {"folder": str(folder)},
-        {"folder": folder_fp},
-        None,
-        started,
-        partition={"env_id": env_id},
-    )
-    return {"fingerprint": folder_fp, "cached": False, **detail}
+        outcome = StageOutcome("photos", folder_fp, cached=True, detail={"added": 0})
+    else:
+        built = photos_table(scan_photo_folder(folder), env_id, fingerprint="", added_ns=started)
+        counts = merge_photos(warehouse, env_id, built.table)
+        detail = {**counts, "duplicates_in_folder": [str(p) for p in built.duplicates]}
+        outcome = StageOutcome("photos", folder_fp, cached=False, n_rows=counts["added"],
+                               detail=detail)
+    record_stage_run(warehouse, StageKey(env_id), outcome, {"folder": str(folder)},
+                     {"folder": folder_fp}, None, started, partition={"env_id": env_id})
+    return outcome.summary()
