@@ -58,6 +58,7 @@ def photos_add_task(warehouse: Path, env_id: str, folder: Path) -> dict[str, Any
         detail = {**counts, "duplicates_in_folder": [str(p) for p in built.duplicates]}
         outcome = StageOutcome("photos", folder_fp, cached=False, n_rows=counts["added"],
                                detail=detail)
+    outcome.wall_s = (time.time_ns() - started) / 1e9
     record_stage_run(warehouse, StageKey(env_id), outcome, {"folder": str(folder)},
                      {"folder": folder_fp}, None, started, partition={"env_id": env_id})
     return outcome.summary()
