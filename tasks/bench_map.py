@@ -7,11 +7,13 @@ the pipeline and not Prefect's start-up.
 
 from __future__ import annotations
 
+import json
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
+from tasks.benchmark.ground_truth import WorldTruth, crop_label_accuracy, match_map
 from tasks.crops.task import crops_task
 from tasks.deblur.task import deblur_task, train_deblur_task
 from tasks.ingest.task import ingest_task
@@ -20,6 +22,8 @@ from tasks.logs.manifest import LogEntry
 from tasks.mapping.task import map_task
 from tasks.poses.task import poses_task
 from tasks.segment.task import segment_task
+from tasks.warehouse.store import read_partition, read_table
+from tasks.world.generate import generate_world
 
 
 def _timed(fn: Any, *args: Any) -> tuple[Any, float]:
@@ -96,8 +100,6 @@ def run_pipeline_timed(
 
 
 def _frame_count(warehouse: Path, entry: LogEntry) -> int:
-    from tasks.warehouse.store import read_partition
-
     values = {"env_id": entry.env_id, "log_id": entry.log_id}
     return int(read_partition(warehouse, "poses", values).num_rows)
 
@@ -123,9 +125,6 @@ def bench_map_speed(
 
 def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
     """The world's log raw -> crops, then instances and crops against its ground truth."""
-    from tasks.benchmark.ground_truth import WorldTruth, crop_label_accuracy, match_map
-    from tasks.warehouse.store import read_partition
-
     truth = WorldTruth(world)
     bag = next(p for p in sorted(world.iterdir()) if p.suffix == ".bag")
     with tempfile.TemporaryDirectory(prefix="bridgenav-bench-world-") as tmp:
@@ -175,10 +174,6 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
 
 
 def _stage_partitions(root: Path, stage: str) -> list[dict[str, Any]]:
-    import json
-
-    from tasks.warehouse.store import read_table
-
     runs = read_table(root, "stage_runs", filters=[("stage", "=", stage)])
     return [json.loads(p) for p in runs["partition_json"].to_pylist()]
 
@@ -186,8 +181,6 @@ def _stage_partitions(root: Path, stage: str) -> list[dict[str, Any]]:
 def run_bench_map(
     data_root: Path, n_frames: int, deblur_options: tuple[str, ...], world: Path | None
 ) -> dict[str, Any]:
-    from tasks.world.generate import generate_world
-
     out: dict[str, Any] = {"speed_7scenes": bench_map_speed(data_root, n_frames, deblur_options)}
     if world is None:
         with tempfile.TemporaryDirectory(prefix="bridgenav-bench-worldgen-") as tmp:

@@ -1,13 +1,20 @@
-"""Process-level torch setup shared by every stage that runs a network."""
+"""Process-level torch setup shared by every stage that runs a network.
+
+torch is imported only by the functions that use it: the command line calls tune_malloc() at
+start-up and must not pay for importing torch on every command.
+"""
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
 import random
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
+
+if TYPE_CHECKING:
+    import torch
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_MAX = -4
@@ -40,10 +47,14 @@ def tune_malloc() -> bool:
 
 
 def device() -> torch.device:
+    import torch
+
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
 def seed_everything(seed: int) -> None:
+    import torch
+
     random.seed(seed)
     np.random.seed(seed % 2**32)
     torch.manual_seed(seed)

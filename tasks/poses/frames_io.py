@@ -60,14 +60,6 @@ def camera_intrinsics(frames: pa.Table) -> Pinhole:
     return Pinhole(int(w), int(h), float(fx), float(fy), float(cx), float(cy))
 
 
-def decode_rgb(data: bytes) -> U8:
-    """RGB uint8 HxWx3 (cv2 decodes to BGR)."""
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise ValueError("undecodable colour image")
-    return np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), dtype=np.uint8)
-
-
 def decode_depth(data: bytes | None) -> U16 | None:
     """uint16 millimetres, or None when the frame has no (readable) depth."""
     if data is None:

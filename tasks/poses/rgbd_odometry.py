@@ -10,13 +10,13 @@ import pyarrow as pa
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from tasks.frame_codec import decode_rgb
 from tasks.o3d import o3d
 from tasks.poses.config import PoseConfig
 from tasks.poses.frames_io import (
     Pinhole,
     camera_intrinsics,
     decode_depth,
-    decode_rgb,
     resize_rgbd,
 )
 from tasks.poses.steps import is_rigid, rotation_deg, translation_m
@@ -86,8 +86,15 @@ def track_rgbd(frames: pa.Table, config: PoseConfig, progress: bool) -> tuple[F6
                 keyframe = image
                 continue
             guess = poses[i - 1] @ velocity
-            key_t_cur = _register(image, keyframe, intrinsic, np.linalg.inv(world_t_key) @ guess,
-                                  criteria, method, config)
+            key_t_cur = _register(
+                image,
+                keyframe,
+                intrinsic,
+                np.linalg.inv(world_t_key) @ guess,
+                criteria,
+                method,
+                config,
+            )
             pose = guess if key_t_cur is None else world_t_key @ key_t_cur
             step = np.linalg.inv(poses[i - 1]) @ pose
             if key_t_cur is None or translation_m(step) > config.max_step_translation_m:
@@ -95,8 +102,10 @@ def track_rgbd(frames: pa.Table, config: PoseConfig, progress: bool) -> tuple[F6
                 failed += 1
                 if image is not None:
                     keyframe, world_t_key = image, pose
-            elif (translation_m(key_t_cur) > config.rgbd_keyframe_translation_m
-                  or rotation_deg(key_t_cur) > config.rgbd_keyframe_rotation_deg):
+            elif (
+                translation_m(key_t_cur) > config.rgbd_keyframe_translation_m
+                or rotation_deg(key_t_cur) > config.rgbd_keyframe_rotation_deg
+            ):
                 keyframe, world_t_key = image, pose
             poses[i], velocity = pose, step
     return poses, failed
@@ -119,7 +128,14 @@ def _register(
     init_t = o3d.core.Tensor.from_numpy(np.ascontiguousarray(init))
     try:
         result = odometry.rgbd_odometry_multi_scale(
-            source, target, intrinsic, init_t, 1000.0, config.rgbd_depth_max_m, criteria, method,
+            source,
+            target,
+            intrinsic,
+            init_t,
+            1000.0,
+            config.rgbd_depth_max_m,
+            criteria,
+            method,
             loss,
         )
     except RuntimeError:
