@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import time
-from pathlib import Path
 from typing import Any
 
 from prefect import flow
@@ -20,15 +19,15 @@ from tasks.evaluate.task import evaluate_task
 from tasks.logs.discover import discover_logs
 from tasks.photos.link_task import link_photos_task
 from tasks.photos.task import photos_add_task
-from tasks.report.render import atomic_write
 from tasks.report.task import report_task
 from tasks.train.task import train_task
 from tasks.warehouse.catalog import refresh_catalog
+from tasks.warehouse.location import WarehouseRoot, warehouse_file, write_bytes_atomic
 
 
 @flow(name="benchmark")
 def benchmark_flow(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     seed: int = 0,
     small: bool = False,
     deblur_method: str = "classical",
@@ -73,18 +72,21 @@ def benchmark_flow(
     finally:
         refresh_catalog(warehouse)
     table = benchmark_markdown(rows, deblur_method)
-    out = warehouse / "benchmarks" / DEMO_ENV
-    atomic_write(
-        out / "benchmark.md", f"# bridgenav benchmark (demo world, seed {seed})\n\n{table}\n"
+    markdown = warehouse_file(warehouse, f"benchmarks/{DEMO_ENV}/benchmark.md")
+    write_bytes_atomic(
+        markdown, f"# bridgenav benchmark (demo world, seed {seed})\n\n{table}\n".encode()
     )
-    atomic_write(out / "benchmark.json", json.dumps(rows, indent=2, default=str))
+    write_bytes_atomic(
+        warehouse_file(warehouse, f"benchmarks/{DEMO_ENV}/benchmark.json"),
+        json.dumps(rows, indent=2, default=str).encode(),
+    )
     report = report_task(warehouse, DEMO_ENV, [r["run_id"] for r in rows], ground_truth=world)
     create_markdown_artifact(
         markdown=table, key="benchmark-demo", description="Paper Tables I and II on the demo world"
     )
     return {
         "table": table,
-        "markdown": str(out / "benchmark.md"),
+        "markdown": str(markdown),
         "report": report["path"],
         "rows": rows,
     }

@@ -14,8 +14,9 @@ from typing import Annotated, Any
 
 import typer
 
-from flows.prefect_env import configure_prefect, warehouse_root
+from flows.prefect_env import configure_prefect
 from tasks.torch_runtime import tune_malloc
+from tasks.warehouse.location import WarehouseRoot, open_warehouse, state_dir
 
 app = typer.Typer(
     name="bridgenav",
@@ -31,15 +32,26 @@ app.add_typer(photos_app, name="photos")
 
 
 class _State:
-    warehouse: Path = warehouse_root()
+    warehouse: WarehouseRoot = open_warehouse()
     verbose: bool = False
     wait: bool = True
 
 
 WarehouseOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--warehouse",
+        help="Warehouse root: a folder or an fsspec URL such as s3://bucket/prefix "
+        "(default: $BRIDGENAV_WAREHOUSE or ./warehouse).",
+    ),
+]
+StateDirOpt = Annotated[
     Path | None,
     typer.Option(
-        "--warehouse", help="Warehouse root (default: $BRIDGENAV_WAREHOUSE or ./warehouse)."
+        "--state-dir",
+        help="Machine-local state (Prefect, writer lock, DuckDB catalog) of a URL warehouse "
+        "(default: $BRIDGENAV_STATE or ~/.cache/bridgenav/<hash>); a local warehouse keeps "
+        "its own.",
     ),
 ]
 
@@ -47,24 +59,27 @@ WarehouseOpt = Annotated[
 @app.callback()
 def _main(
     warehouse: WarehouseOpt = None,
+    state: StateDirOpt = None,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Show Prefect's logs.")] = False,
     wait: Annotated[
         bool, typer.Option(help="Wait while another run writes to the warehouse (else refuse).")
     ] = True,
 ) -> None:
-    _State.warehouse = warehouse_root(warehouse)
+    _State.warehouse = open_warehouse(warehouse, state)
     _State.verbose = verbose
     _State.wait = wait
 
 
-def _prefect(write: bool = True) -> Path:
+def _prefect(write: bool = True) -> WarehouseRoot:
     """Configure Prefect for this warehouse (call before importing any flow module) and, for
-    commands that write, wait until no other bridgenav process writes to it."""
-    configure_prefect(_State.warehouse, _State.verbose)
+    commands that write, wait until no other bridgenav process writes to it.  Both live in the
+    warehouse's state folder: the warehouse itself, or ``--state-dir`` for a URL."""
+    local = state_dir(_State.warehouse)
+    configure_prefect(local, _State.verbose)
     if write:
         from tasks.warehouse.lock import acquire_writer_lock
 
-        acquire_writer_lock(_State.warehouse, wait=_State.wait)
+        acquire_writer_lock(local, wait=_State.wait)
     return _State.warehouse
 
 
@@ -175,6 +190,35 @@ def _parse_sets(values: list[str] | None) -> dict[str, dict[str, Any]]:
     return out
 
 
+RunnerOpt = Annotated[
+    str,
+    typer.Option(
+        "--runner", help="Task runner of the per-log stages: thread (one at a time) or dask."
+    ),
+]
+DaskAddressOpt = Annotated[
+    str | None,
+    typer.Option(help="Dask scheduler, e.g. tcp://host:8786 (default: start a local cluster)."),
+]
+DaskWorkersOpt = Annotated[int, typer.Option(help="Worker processes of a local Dask cluster.")]
+SegmentChunksOpt = Annotated[
+    int, typer.Option(help="Segment each log's frames in this many parallel tasks.")
+]
+
+
+def _runner_spec(runner: str, dask_address: str | None, dask_workers: int) -> Any:
+    """The RunnerSpec of the --runner options (flows.runners imports Prefect)."""
+    from flows.runners import RunnerSpec
+
+    if runner not in ("thread", "dask"):
+        raise typer.BadParameter(f"--runner {runner!r}: expected thread or dask")
+    if dask_address and runner != "dask":
+        raise typer.BadParameter("--dask-address needs --runner dask")
+    return RunnerSpec.model_validate(
+        {"kind": runner, "address": dask_address, "workers": dask_workers}
+    )
+
+
 @app.command()
 def run(
     logs: Annotated[
@@ -202,14 +246,21 @@ def run(
     ] = None,
     max_frames: Annotated[int | None, typer.Option(help="Read at most this many frames.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the learned deblur network.")] = 0,
+    runner: RunnerOpt = "thread",
+    dask_address: DaskAddressOpt = None,
+    dask_workers: DaskWorkersOpt = 2,
+    segment_chunks: SegmentChunksOpt = 1,
 ) -> None:
     """Take logs from raw to crops: ingest, poses, deblur, segment, map, crops."""
     root = _prefect()
     from flows.run import run_flow
+    from flows.runners import call_with_runner
     from tasks.logs.manifest import resolve_logs
 
     sets = _parse_sets(set_)
-    summary = run_flow(
+    summary = call_with_runner(
+        run_flow,
+        _runner_spec(runner, dask_address, dask_workers),
         warehouse=root,
         logs=resolve_logs(logs, manifest, robot_id, env_id),
         options={"max_frames": max_frames} if max_frames else {},
@@ -220,6 +271,7 @@ def run(
         crop_params=sets["crops"],
         force_from=force,
         seed=seed,
+        segment_chunks=segment_chunks,
     )
     _print_json(summary)
 
@@ -261,6 +313,10 @@ def nightly(
         str | None, typer.Option(help="Recompute this stage and every later one.")
     ] = None,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    runner: RunnerOpt = "thread",
+    dask_address: DaskAddressOpt = None,
+    dask_workers: DaskWorkersOpt = 2,
+    segment_chunks: SegmentChunksOpt = 1,
 ) -> None:
     """Rebuild maps, encoders, embeddings and evaluations for every log; cached stages skip."""
     root = _prefect()
@@ -280,6 +336,8 @@ def nightly(
         deblur=deblur,
         force_from=force,
         seed=seed,
+        runner=_runner_spec(runner, dask_address, dask_workers),
+        segment_chunks=segment_chunks,
     )
     _print_json(summary)
 
@@ -297,7 +355,8 @@ def demo(
     from flows.demo import demo_flow
 
     result = demo_flow(warehouse=root, seed=seed, small=small, assets=assets)
-    typer.echo(f"world: {result['world']['world']}  report: {result['report']['path']}")
+    report = result["report"]["path"] if result["report"] else "none"
+    typer.echo(f"world: {result['world']['world']}  report: {report}")
     typer.echo(result["table"])
 
 
@@ -382,6 +441,14 @@ def train(
     epochs: Annotated[int | None, typer.Option(help="Training epochs.")] = None,
     input_size: Annotated[int | None, typer.Option(help="Train-time input side, px.")] = None,
     seed: Annotated[int, typer.Option(help="Random seed (recorded with the model).")] = 0,
+    nproc: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Training processes under torchrun (CPU: gloo); default one per GPU when "
+            "there are several, else 1.",
+        ),
+    ] = None,
 ) -> None:
     """Fine-tune an image encoder so robot crops match phone photos; register the model."""
     root = _prefect()
@@ -399,6 +466,7 @@ def train(
             deblur=deblur,
             overrides=overrides,
             seed=seed,
+            nproc=nproc,
         )
     )
 
@@ -494,6 +562,22 @@ def status() -> None:
             f"{r['env_id']:<12} {r['log_id'] or '-':<24} {r['stage']:<10} {r['status']:<7} "
             f"{r['cache']:<8} {r['fingerprint'][:12]}  {r['finished']}  {r['wall_s']:.2f}s"
         )
+
+
+@app.command()
+def sql(
+    query: Annotated[str, typer.Argument(help="SQL over the table views (read-only).")],
+) -> None:
+    """Run a query on the warehouse's DuckDB views (also for a URL warehouse) and print it."""
+    from tasks.warehouse.catalog import connect
+
+    con = connect(_State.warehouse)
+    try:
+        result = con.sql(query)
+        if result is not None:
+            typer.echo(str(result))
+    finally:
+        con.close()
 
 
 def _data_root(explicit: Path | None) -> Path:

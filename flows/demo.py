@@ -14,14 +14,17 @@ from prefect.cache_policies import NO_CACHE
 
 from flows.nightly import nightly_flow
 from tasks.evaluate.summary import results_markdown, results_rows
+from tasks.warehouse.location import WarehouseRoot, state_dir
 from tasks.world.generate import generate_world
 
 DEMO_ENV = "demo"
 DEMO_ROBOT = "demo-robot"
 
 
-def world_dir_for(warehouse: Path, seed: int, small: bool) -> Path:
-    return warehouse / "demo" / f"world-seed{seed}{'-small' if small else ''}"
+def world_dir_for(warehouse: WarehouseRoot, seed: int, small: bool) -> Path:
+    """The generated world's folder: on this machine, in the warehouse's state folder (the
+    warehouse itself when it is local), since logs and photos are read from disk."""
+    return state_dir(warehouse) / "demo" / f"world-seed{seed}{'-small' if small else ''}"
 
 
 @task(name="demo-world", cache_policy=NO_CACHE)
@@ -48,7 +51,7 @@ def ensure_world(
 
 @flow(name="demo")
 def demo_flow(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     seed: int = 0,
     small: bool = False,
     assets: Path | None = None,
@@ -72,11 +75,14 @@ def demo_flow(
         seed=seed,
         progress=progress,
     )
-    run_ids = [e["run_id"] for e in nightly["envs"][DEMO_ENV]["evaluations"]]
-    rows = results_rows(warehouse, DEMO_ENV, run_ids)
+    env = nightly["envs"][DEMO_ENV]
+    if "evaluations" not in env:  # e.g. the small world's map links no photographed object
+        return {"world": made, "report": None, "wall_s": nightly["wall_s"], "results": [],
+                "table": f"no results: {env.get('skipped', 'nothing was evaluated')}"}
+    rows = results_rows(warehouse, DEMO_ENV, [e["run_id"] for e in env["evaluations"]])
     return {
         "world": made,
-        "report": nightly["envs"][DEMO_ENV]["report"],
+        "report": env["report"],
         "wall_s": nightly["wall_s"],
         "results": rows,
         "table": results_markdown(rows),

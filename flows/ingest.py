@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from prefect import flow
@@ -11,11 +10,12 @@ from tasks.ingest.task import ingest_task
 from tasks.logs.manifest import LogEntry
 from tasks.poses.task import poses_task
 from tasks.warehouse.catalog import refresh_catalog
+from tasks.warehouse.location import WarehouseRoot
 
 
 @flow(name="ingest", log_prints=False)
 def ingest_flow(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     logs: list[LogEntry],
     options: dict[str, Any] | None = None,
     pose_method: str = "auto",

@@ -17,12 +17,13 @@ from tasks.models_query import newest_models
 from tasks.photos.task import photos_add_task
 from tasks.train.task import train_task
 from tasks.warehouse.catalog import refresh_catalog
+from tasks.warehouse.location import WarehouseRoot
 
 SIFT_KEYPOINTS = 300
 
 
 @flow(name="photos")
-def photos_flow(warehouse: Path, env_id: str, folder: Path) -> dict[str, Any]:
+def photos_flow(warehouse: WarehouseRoot, env_id: str, folder: Path) -> dict[str, Any]:
     try:
         return photos_add_task(warehouse, env_id, folder)
     finally:
@@ -31,7 +32,7 @@ def photos_flow(warehouse: Path, env_id: str, folder: Path) -> dict[str, Any]:
 
 @flow(name="import-crops")
 def import_crops_flow(
-    warehouse: Path, env_id: str, folder: Path, force: bool = False
+    warehouse: WarehouseRoot, env_id: str, folder: Path, force: bool = False
 ) -> dict[str, Any]:
     try:
         return import_crops_task(warehouse, env_id, folder, force)
@@ -41,7 +42,7 @@ def import_crops_flow(
 
 @flow(name="train")
 def train_flow(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     env_id: str,
     method: str = "crossia",
     shots: int | None = None,
@@ -49,16 +50,19 @@ def train_flow(
     overrides: dict[str, Any] | None = None,
     seed: int = 0,
     progress: bool = True,
+    nproc: int | None = None,
 ) -> dict[str, Any]:
     try:
-        return train_task(warehouse, env_id, method, shots, deblur, overrides or {}, seed, progress)
+        return train_task(
+            warehouse, env_id, method, shots, deblur, overrides or {}, seed, progress, nproc
+        )
     finally:
         refresh_catalog(warehouse)
 
 
 @flow(name="embed")
 def embed_flow(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     env_id: str,
     model_version: str = PRETRAINED,
     deblur: str = "none",
@@ -73,7 +77,7 @@ def embed_flow(
 
 @flow(name="evaluate")
 def evaluate_flow(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     env_id: str,
     deblur: str = "none",
     methods: tuple[str, ...] = ("sift", "pretrained", "simview", "crossia", "crossia_dann"),
@@ -131,7 +135,7 @@ def evaluate_flow(
 
 @flow(name="locate")
 def locate_flow(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     env_id: str,
     photo: Path,
     model_version: str | None = None,

@@ -7,40 +7,45 @@ changed; encoders retrain when crops or photos changed; embeddings and evaluatio
 from __future__ import annotations
 
 import json
-import os
 import time
-import uuid
 from pathlib import Path
 from typing import Any
 
 from prefect import flow
 
 from flows.run import run_flow
+from flows.runners import RunnerSpec, call_with_runner
 from tasks.encoders.task import embed_task
 from tasks.encoders.versions import PRETRAINED
 from tasks.evaluate.task import evaluate_task
+from tasks.locate.task import calibrate_locate_task
 from tasks.logs.discover import discover_logs
 from tasks.photos.link_task import link_photos_task
 from tasks.photos.task import photos_add_task
 from tasks.report.task import report_task
 from tasks.train.task import train_task
 from tasks.warehouse.catalog import refresh_catalog
+from tasks.warehouse.location import (
+    WarehouseFile,
+    WarehouseRoot,
+    state_dir,
+    warehouse_file,
+    write_bytes_atomic,
+)
+from tasks.warehouse.lock import writer_lock
 
 SIFT_KEYPOINTS = 300
 
 
-def _write_summary(warehouse: Path, summary: dict[str, Any]) -> Path:
-    out = warehouse / "runs" / f"nightly-{time.strftime('%Y%m%dT%H%M%S')}.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex}.tmp")
-    tmp.write_text(json.dumps(summary, indent=2, sort_keys=True, default=str))
-    os.replace(tmp, out)
+def _write_summary(warehouse: WarehouseRoot, summary: dict[str, Any]) -> WarehouseFile:
+    out = warehouse_file(warehouse, f"runs/nightly-{time.strftime('%Y%m%dT%H%M%S')}.json")
+    write_bytes_atomic(out, json.dumps(summary, indent=2, sort_keys=True, default=str).encode())
     return out
 
 
 @flow(name="nightly")
 def nightly_flow(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     logs_dir: Path,
     photos_dir: Path | None = None,
     ground_truth: Path | None = None,
@@ -49,58 +54,68 @@ def nightly_flow(
     env_id: str | None = None,
     train_methods: tuple[str, ...] = ("crossia",),
     shots: int | None = None,
+    train_overrides: dict[str, Any] | None = None,
     evaluate_methods: tuple[str, ...] = ("sift", "pretrained", "crossia"),
     deblur: str = "none",
     force_from: str | None = None,
     sift_keypoints: int = SIFT_KEYPOINTS,
     seed: int = 0,
     progress: bool = True,
+    runner: RunnerSpec | None = None,
+    segment_chunks: int = 1,
 ) -> dict[str, Any]:
+    """``runner`` executes the per-log stages of the run (default: one task at a time)."""
     started = time.time()
     logs = discover_logs(logs_dir, robot_id, env_id)
     if not logs:
         raise FileNotFoundError(f"no robot logs found in {logs_dir}")
     summary: dict[str, Any] = {"logs": [str(e.path) for e in logs], "envs": {}}
-    try:
-        summary["run"] = run_flow(
-            warehouse=warehouse,
-            logs=logs,
-            deblur=deblur,
-            force_from=force_from,
-            seed=seed,
-            progress=progress,
-        )
-        for env in sorted({e.env_id for e in logs}):
-            summary["envs"][env] = _learn_env(
-                warehouse,
-                env,
-                photos_dir,
-                ground_truth,
-                links_csv,
-                train_methods,
-                shots,
-                evaluate_methods,
-                deblur,
-                force_from,
-                sift_keypoints,
-                seed,
-                progress,
+    with writer_lock(state_dir(warehouse)):
+        try:
+            summary["run"] = call_with_runner(
+                run_flow,
+                runner or RunnerSpec(),
+                warehouse=warehouse,
+                logs=logs,
+                deblur=deblur,
+                force_from=force_from,
+                seed=seed,
+                progress=progress,
+                segment_chunks=segment_chunks,
             )
-    finally:
-        refresh_catalog(warehouse)
-    summary["wall_s"] = round(time.time() - started, 1)
-    summary["summary_file"] = str(_write_summary(warehouse, summary))
+            for env in sorted({e.env_id for e in logs}):
+                summary["envs"][env] = _learn_env(
+                    warehouse,
+                    env,
+                    photos_dir,
+                    ground_truth,
+                    links_csv,
+                    train_methods,
+                    shots,
+                    train_overrides or {},
+                    evaluate_methods,
+                    deblur,
+                    force_from,
+                    sift_keypoints,
+                    seed,
+                    progress,
+                )
+        finally:
+            refresh_catalog(warehouse)
+        summary["wall_s"] = round(time.time() - started, 1)
+        summary["summary_file"] = str(_write_summary(warehouse, summary))
     return summary
 
 
 def _learn_env(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     env: str,
     photos_dir: Path | None,
     ground_truth: Path | None,
     links_csv: Path | None,
     train_methods: tuple[str, ...],
     shots: int | None,
+    train_overrides: dict[str, Any],
     evaluate_methods: tuple[str, ...],
     deblur: str,
     force_from: str | None,
@@ -117,7 +132,8 @@ def _learn_env(
         return out
     force = force_from in ("train", "embed", "evaluate")
     models = {
-        m: train_task(warehouse, env, m, shots, deblur, {}, seed, progress) for m in train_methods
+        m: train_task(warehouse, env, m, shots, deblur, train_overrides, seed, progress)
+        for m in train_methods
     }
     out["models"] = models
     evals = []
@@ -146,7 +162,13 @@ def _learn_env(
             )
         )
     out["evaluations"] = evals
+    out["locate_calibration"] = [
+        calibrate_locate_task(warehouse, env, m["model_version"], deblur) for m in models.values()
+    ]
+    shown = {f"evaluate:{e['run_id']}": str(e["run_id"]) for e in evals}
+    shown |= {f"calibration:{c['model_version']}": str(c.get("fingerprint", c.get("skipped")))
+              for c in out["locate_calibration"]}
     out["report"] = report_task(
-        warehouse, env, [e["run_id"] for e in evals], ground_truth=ground_truth
+        warehouse, env, [e["run_id"] for e in evals], ground_truth=ground_truth, inputs=shown
     )
     return out

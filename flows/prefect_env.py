@@ -9,13 +9,15 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-DEFAULT_WAREHOUSE = Path("warehouse")
+from tasks.warehouse.location import open_warehouse
 
 
 def warehouse_root(explicit: Path | str | None = None) -> Path:
-    """--warehouse, else $BRIDGENAV_WAREHOUSE, else ./warehouse (absolute)."""
-    raw = explicit or os.environ.get("BRIDGENAV_WAREHOUSE") or DEFAULT_WAREHOUSE
-    return Path(raw).expanduser().resolve()
+    """--warehouse, else $BRIDGENAV_WAREHOUSE, else ./warehouse (absolute); a local folder."""
+    root = open_warehouse(explicit)
+    if not isinstance(root, Path):
+        raise ValueError(f"{root.url}: this needs a local warehouse folder, not a URL")
+    return root
 
 
 def configure_prefect(warehouse: Path, verbose: bool = False) -> None:

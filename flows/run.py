@@ -1,11 +1,21 @@
-"""Flow ``run``: logs from raw to crops (ingest, poses, deblur, segment, map, crops)."""
+"""Flow ``run``: logs from raw to crops (ingest, poses, deblur, segment, map, crops).
+
+Every per-log stage is submitted to the flow's task runner, so with a parallel runner (see
+flows/runners.py) independent logs run at the same time: ingest and poses, deblur and segment
+(optionally in frame chunks), then each environment's map once its logs are segmented, then the
+crops of each log.  A stage is submitted once the fingerprints it is keyed on are known; the
+upstream futures are also passed as ``wait_for`` so Prefect records the dependency.  The default
+runner executes one task at a time, which gives the same tables as calling the stages in turn.
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 from prefect import flow
+from prefect.futures import PrefectFuture
+from prefect.task_runners import ThreadPoolTaskRunner
 
 from tasks.crops.task import crops_task
 from tasks.deblur.task import deblur_task, train_deblur_task
@@ -13,9 +23,13 @@ from tasks.ingest.task import ingest_task
 from tasks.logs.manifest import LogEntry
 from tasks.mapping.task import map_task
 from tasks.poses.task import poses_task
-from tasks.segment.task import segment_task
+from tasks.segment.task import segment_chunk_task, segment_is_cached, segment_task
 from tasks.stage_specs import PIPELINE_ORDER
 from tasks.warehouse.catalog import refresh_catalog
+from tasks.warehouse.location import WarehouseRoot
+
+Summary = dict[str, Any]
+Future = PrefectFuture[Summary]
 
 
 def forced(stage: str, force_from: str | None) -> bool:
@@ -27,9 +41,27 @@ def forced(stage: str, force_from: str | None) -> bool:
     return PIPELINE_ORDER.index(stage) >= PIPELINE_ORDER.index(force_from)
 
 
-@flow(name="run")
+@dataclass(frozen=True)
+class _Run:
+    """What every stage submission of one flow run shares."""
+
+    warehouse: WarehouseRoot
+    deblur: str
+    segment_params: dict[str, Any]
+    map_params: dict[str, Any]
+    crop_params: dict[str, Any]
+    force_from: str | None
+    seed: int
+    progress: bool
+    segment_chunks: int
+
+    def force(self, stage: str) -> bool:
+        return forced(stage, self.force_from)
+
+
+@flow(name="run", task_runner=ThreadPoolTaskRunner(max_workers=1))
 def run_flow(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     logs: list[LogEntry],
     options: dict[str, Any] | None = None,
     pose_method: str = "auto",
@@ -40,85 +72,192 @@ def run_flow(
     force_from: str | None = None,
     seed: int = 0,
     progress: bool = True,
+    segment_chunks: int = 1,
 ) -> dict[str, Any]:
-    summary: dict[str, Any] = {"logs": {}, "maps": {}}
+    """``segment_chunks`` > 1 splits each log's frames into that many segmentation tasks."""
+    if segment_chunks < 1:
+        raise ValueError(f"segment_chunks must be at least 1, got {segment_chunks}")
+    run = _Run(
+        warehouse,
+        deblur,
+        segment_params or {},
+        map_params or {},
+        crop_params or {},
+        force_from,
+        seed,
+        progress,
+        segment_chunks,
+    )
     try:
-        per_log: dict[str, dict[str, Any]] = {}
-        for e in logs:
-            ing = ingest_task(warehouse, e, options or {}, forced("ingest", force_from), progress)
-            pos = poses_task(
-                warehouse, e, ing["fingerprint"], pose_method, forced("poses", force_from), progress
-            )
-            per_log[e.log_id] = {"entry": e, "ingest": ing, "poses": pos}
-        for env_id in sorted({e.env_id for e in logs}):
-            env_logs = [e for e in logs if e.env_id == env_id]
-            summary["maps"][env_id] = _perceive_env(
-                warehouse,
-                env_id,
-                env_logs,
-                per_log,
-                deblur,
-                segment_params or {},
-                map_params or {},
-                crop_params or {},
-                force_from,
-                seed,
-                progress,
-            )
-        summary["logs"] = {
-            k: {s: v for s, v in d.items() if s != "entry"} for k, d in per_log.items()
-        }
+        return _run(run, logs, options or {}, pose_method)
     finally:
         refresh_catalog(warehouse)
-    return summary
 
 
-def _perceive_env(
-    warehouse: Path,
+def _run(run: _Run, logs: list[LogEntry], options: dict[str, Any], pose_method: str) -> Summary:
+    ingested = {
+        e.log_id: ingest_task.submit(run.warehouse, e, options, run.force("ingest"), run.progress)
+        for e in logs
+    }
+    posed = {
+        e.log_id: poses_task.submit(
+            run.warehouse,
+            e,
+            ingested[e.log_id].result()["fingerprint"],
+            pose_method,
+            run.force("poses"),
+            run.progress,
+            return_state=False,
+            wait_for=[ingested[e.log_id]],
+        )
+        for e in logs
+    }
+    envs = {env: [e for e in logs if e.env_id == env] for env in sorted({e.env_id for e in logs})}
+    models = {env: _deblur_model(run, env, env_logs, ingested) for env, env_logs in envs.items()}
+    deblurred = {e.log_id: _deblur(run, e, ingested[e.log_id], models[e.env_id]) for e in logs}
+    inputs: dict[str, dict[str, str]] = {}
+    segmented: dict[str, Future] = {}
+    for e in logs:
+        inputs[e.log_id] = {
+            "frames": ingested[e.log_id].result()["fingerprint"],
+            "poses": posed[e.log_id].result()["fingerprint"],
+        }
+        waits: list[Future] = [posed[e.log_id]]
+        if (deblur_future := deblurred[e.log_id]) is not None:
+            inputs[e.log_id]["deblurred"] = deblur_future.result()["fingerprint"]
+            waits.append(deblur_future)
+        segmented[e.log_id] = _segment(run, e, inputs[e.log_id], waits)
+    built = {env: _map(run, env, env_logs, inputs, segmented) for env, env_logs in envs.items()}
+    cropped = {
+        e.log_id: crops_task.submit(
+            run.warehouse,
+            e,
+            {**inputs[e.log_id], "map": built[e.env_id].result()["fingerprint"]},
+            run.deblur,
+            built[e.env_id].result()["map_version"],
+            run.map_params,
+            run.crop_params,
+            run.force("crops"),
+            run.progress,
+            return_state=False,
+            wait_for=[built[e.env_id]],
+        )
+        for e in logs
+    }
+    per_log: dict[str, Summary] = {}
+    for e in logs:
+        stages: dict[str, Future | None] = {
+            "ingest": ingested[e.log_id],
+            "poses": posed[e.log_id],
+            "deblur": deblurred[e.log_id],
+            "segment": segmented[e.log_id],
+            "crops": cropped[e.log_id],
+        }
+        per_log[e.log_id] = {s: f.result() for s, f in stages.items() if f is not None}
+    maps = {
+        env: {
+            "deblur_model": model.result() if (model := models[env]) else None,
+            **built[env].result(),
+        }
+        for env in envs
+    }
+    return {"logs": per_log, "maps": maps}
+
+
+def _deblur_model(
+    run: _Run, env_id: str, logs: list[LogEntry], ingested: dict[str, Future]
+) -> PrefectFuture[str] | None:
+    """The environment's learned deblur model version (trained unless registered), if used."""
+    if run.deblur != "learned":
+        return None
+    fps = {e.log_id: ingested[e.log_id].result()["fingerprint"] for e in logs}
+    return train_deblur_task.submit(
+        run.warehouse,
+        env_id,
+        logs,
+        fps,
+        run.seed,
+        run.progress,
+        return_state=False,
+        wait_for=[ingested[e.log_id] for e in logs],
+    )
+
+
+def _deblur(
+    run: _Run, entry: LogEntry, ingested: Future, model: PrefectFuture[str] | None
+) -> Future | None:
+    if run.deblur == "none":
+        return None
+    return deblur_task.submit(
+        run.warehouse,
+        entry,
+        ingested.result()["fingerprint"],
+        run.deblur,
+        model.result() if model is not None else None,
+        run.force("deblur"),
+        run.progress,
+        return_state=False,
+        wait_for=[ingested] if model is None else [ingested, model],
+    )
+
+
+def _segment(run: _Run, entry: LogEntry, inputs: dict[str, str], waits: list[Future]) -> Future:
+    """One task per log, or (when not cached) chunk tasks whose rows one task then writes."""
+    force = run.force("segment")
+    fan_out = run.segment_chunks > 1 and (
+        force or not segment_is_cached(run.warehouse, entry, inputs, run.deblur, run.segment_params)
+    )
+    parts = None
+    if fan_out:
+        # Futures as a parameter: Prefect hands segment_task each chunk's table.
+        parts = [
+            segment_chunk_task.submit(
+                run.warehouse,
+                entry,
+                inputs,
+                run.deblur,
+                run.segment_params,
+                chunk,
+                run.segment_chunks,
+                return_state=False,
+                wait_for=waits,
+            )
+            for chunk in range(run.segment_chunks)
+        ]
+    return segment_task.submit(
+        run.warehouse,
+        entry,
+        inputs,
+        run.deblur,
+        run.segment_params,
+        force,
+        run.progress,
+        parts,
+        return_state=False,
+        wait_for=waits,
+    )
+
+
+def _map(
+    run: _Run,
     env_id: str,
     logs: list[LogEntry],
-    per_log: dict[str, dict[str, Any]],
-    deblur: str,
-    segment_params: dict[str, Any],
-    map_params: dict[str, Any],
-    crop_params: dict[str, Any],
-    force_from: str | None,
-    seed: int,
-    progress: bool,
-) -> dict[str, Any]:
-    model = None
-    if deblur == "learned":
-        fps = {e.log_id: per_log[e.log_id]["ingest"]["fingerprint"] for e in logs}
-        model = train_deblur_task(warehouse, env_id, logs, fps, seed, progress)
-    map_inputs: dict[str, str] = {}
-    for e in logs:
-        d = per_log[e.log_id]
-        base = {"frames": d["ingest"]["fingerprint"], "poses": d["poses"]["fingerprint"]}
-        if deblur != "none":
-            d["deblur"] = deblur_task(
-                warehouse, e, base["frames"], deblur, model, forced("deblur", force_from), progress
-            )
-            base["deblurred"] = d["deblur"]["fingerprint"]
-        d["segment"] = segment_task(
-            warehouse, e, base, deblur, segment_params, forced("segment", force_from), progress
-        )
-        d["inputs"] = base
-        map_inputs[e.log_id] = d["segment"]["fingerprint"] + ":" + base["poses"]
-    built = map_task(
-        warehouse, env_id, logs, map_inputs, deblur, map_params, forced("map", force_from), progress
+    inputs: dict[str, dict[str, str]],
+    segmented: dict[str, Future],
+) -> Future:
+    map_inputs = {
+        e.log_id: segmented[e.log_id].result()["fingerprint"] + ":" + inputs[e.log_id]["poses"]
+        for e in logs
+    }
+    return map_task.submit(
+        run.warehouse,
+        env_id,
+        logs,
+        map_inputs,
+        run.deblur,
+        run.map_params,
+        run.force("map"),
+        run.progress,
+        return_state=False,
+        wait_for=[segmented[e.log_id] for e in logs],
     )
-    for e in logs:
-        d = per_log[e.log_id]
-        inputs = {**d.pop("inputs"), "map": built["fingerprint"]}
-        d["crops"] = crops_task(
-            warehouse,
-            e,
-            inputs,
-            deblur,
-            built["map_version"],
-            map_params,
-            crop_params,
-            forced("crops", force_from),
-            progress,
-        )
-    return {"deblur_model": model, **built}

@@ -10,7 +10,7 @@ from flows.prefect_env import configure_prefect, warehouse_root
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--warehouse", type=Path, default=None)
+    parser.add_argument("--warehouse", default=None)
     parser.add_argument("--logs", type=Path, required=True)
     parser.add_argument("--nightly-cron", default="0 2 * * *")
     parser.add_argument("--retrain-every-s", type=int, default=900)

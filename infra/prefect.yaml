@@ -6,7 +6,8 @@
 #     prefect work-pool create bridgenav --type process
 #     prefect --no-prompt deploy --all --prefect-file infra/prefect.yaml
 #     prefect worker start --pool bridgenav
-# BRIDGENAV_WAREHOUSE / BRIDGENAV_LOGS are read from the worker's environment.
+# BRIDGENAV_WAREHOUSE / BRIDGENAV_LOGS / BRIDGENAV_DASK_ADDRESS (the Dask scheduler of the
+# per-log stages, e.g. tcp://dask-scheduler:8786) are read from the worker's environment.
 name: bridgenav
 prefect-version: 3.9.4
 
@@ -25,6 +26,13 @@ deployments:
       logs_dir: "{{ $BRIDGENAV_LOGS }}"
       train_methods: ["crossia"]
       evaluate_methods: ["sift", "pretrained", "crossia"]
+      # The per-log stages on a Dask cluster (see infra/dask-cluster.yaml); without `address`
+      # a local cluster of `workers` processes is started for the run; `kind: thread` runs
+      # them one at a time in the flow's process.
+      runner:
+        kind: dask
+        address: "{{ $BRIDGENAV_DASK_ADDRESS }}"
+      segment_chunks: 4
     schedules:
       - cron: "0 2 * * *"
         timezone: UTC

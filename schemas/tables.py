@@ -202,6 +202,28 @@ _SPECS = [
         "Voxels of a map version: instance labels and the occupancy/free-space layer.",
     ),
     TableSpec(
+        "instance_matches",
+        1,
+        pa.schema(
+            [
+                ROBOT_OPT,
+                ENV,
+                _f("map_version", pa.string()),
+                _f("instance_id", pa.int32(), nullable=True),  # null when gone
+                _f("previous_map_version", pa.string(), nullable=True),  # null for a first map
+                _f("previous_instance_id", pa.int32(), nullable=True),  # null when new
+                _f("status", pa.string()),  # 'matched' | 'new' | 'gone'
+                _f("overlap_iou", pa.float64(), nullable=True),
+                _f("appearance_score", pa.float64(), nullable=True),  # histogram intersection
+                # RGB histogram (4 bins a channel, sums to 1) of the instance's observed surface
+                _f("color_hist", pa.list_(pa.float32()), nullable=True),
+                FP,
+            ]
+        ),
+        ("env_id", "map_version"),
+        "How a map version's instances match the previous version's: kept id, new or gone.",
+    ),
+    TableSpec(
         "crops",
         1,
         pa.schema(

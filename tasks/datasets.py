@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -10,8 +11,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from schemas.tables import get_spec
 from tasks.frame_codec import decode_rgb
-from tasks.warehouse.store import read_table
+from tasks.warehouse.location import WarehouseRoot
+from tasks.warehouse.store import read_table, table_files
 
 MAP_STAGES = ("map", "import_crops")
 
@@ -25,7 +28,7 @@ def joined_fingerprints(table: pa.Table) -> str:
     return ",".join(sorted(set(table["fingerprint"].to_pylist())))
 
 
-def linked_photos_fingerprint(root: Path, env_id: str, map_version: str) -> str:
+def linked_photos_fingerprint(root: WarehouseRoot, env_id: str, map_version: str) -> str:
     """EnvData.fingerprints()["photos"] without reading the images."""
     links = read_table(
         root,
@@ -40,7 +43,7 @@ def linked_photos_fingerprint(root: Path, env_id: str, map_version: str) -> str:
     return joined_fingerprints(linked)
 
 
-def current_map_version(root: Path, env_id: str, deblur: str = "none") -> str:
+def current_map_version(root: WarehouseRoot, env_id: str, deblur: str = "none") -> str:
     """The newest map (built or imported) of the environment under this deblur option."""
     runs = read_table(root, "stage_runs", filters=[("env_id", "=", env_id)])
     best: tuple[int, str] | None = None
@@ -68,7 +71,7 @@ class EnvData:
     map_version: str
     deblur: str
     crops: pa.Table  # crop_id, instance_id, jpeg, fingerprint, ...
-    photos: pa.Table  # photos of linked objects only
+    photos: pa.Table  # photos of linked objects only (upright JPEG, without the originals)
     links: dict[str, int]  # object name -> instance id
     link_source: str
 
@@ -98,10 +101,40 @@ class EnvData:
         return t.take(pa.array(keep, pa.int64()))
 
 
+_RECENT: dict[tuple[object, ...], EnvData] = {}
+
+
+def _files_state(root: WarehouseRoot, tables: tuple[str, ...]) -> tuple[object, ...] | None:
+    """Names, sizes and mtimes of a local warehouse's part files of some tables: any write
+    changes them (files are replaced, never edited). None for a remote root."""
+    if not isinstance(root, Path):
+        return None
+    state: list[object] = []
+    for table in tables:
+        for f in table_files(root, table):
+            st = os.stat(f)
+            state.append((f, st.st_size, st.st_mtime_ns))
+    return tuple(state)
+
+
 def load_env_data(
-    root: Path, env_id: str, deblur: str = "none", map_version: str | None = None
+    root: WarehouseRoot, env_id: str, deblur: str = "none", map_version: str | None = None
 ) -> EnvData:
+    """The environment's data for training, embedding, evaluation and locate.  The stages of one
+    nightly run each ask for it; the last one read is kept while its files are unchanged."""
     version = map_version or current_map_version(root, env_id, deblur)
+    state = _files_state(root, ("crops", "photo_links", "photos"))
+    key = (str(root), env_id, deblur, version, state)
+    if state is not None and key in _RECENT:
+        return _RECENT[key]
+    data = _read_env_data(root, env_id, deblur, version)
+    _RECENT.clear()
+    if state is not None:
+        _RECENT[key] = data
+    return data
+
+
+def _read_env_data(root: WarehouseRoot, env_id: str, deblur: str, version: str) -> EnvData:
     crops = read_table(
         root, "crops", filters=[("env_id", "=", env_id), ("map_version", "=", version)]
     )
@@ -114,8 +147,12 @@ def load_env_data(
         zip(links_t["object_name"].to_pylist(), links_t["instance_id"].to_pylist(), strict=True)
     )
     sources = sorted(set(links_t["link_source"].to_pylist()))
-    photos = read_table(root, "photos", filters=[("env_id", "=", env_id)])
-    photos = photos.filter(pc.is_in(photos["object_name"], pa.array(sorted(links), pa.string())))
+    photos = read_table(
+        root,
+        "photos",
+        filters=[("env_id", "=", env_id), ("object_name", "in", sorted(links))],
+        columns=[c for c in get_spec("photos").schema.names if c != "original"],
+    )
     return EnvData(
         env_id,
         version,

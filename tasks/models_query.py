@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pyarrow.compute as pc
 
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.store import read_table
 
 TRAINED_METHODS = ("simview", "crossia", "crossia_dann")
 
 
-def newest_models(root: Path, env_id: str, map_version: str) -> dict[str, dict[str, object]]:
+def newest_models(
+    root: WarehouseRoot, env_id: str, map_version: str
+) -> dict[str, dict[str, object]]:
     """method -> its newest model trained on this map's crops (methods without one are absent)."""
     models = read_table(root, "models")
     models = models.filter(pc.equal(models["env_id"], env_id))

@@ -9,7 +9,7 @@ INGEST = StageSpec("ingest", ("tasks/ingest", "tasks/logs", *_COMMON), ("frames"
 POSES = StageSpec("poses", ("tasks/poses", *_COMMON), ("poses",))
 DEBLUR = StageSpec("deblur", ("tasks/deblur", *_COMMON), ("deblurred",))
 SEGMENT = StageSpec("segment", ("tasks/segment", *_COMMON), ("segments",))
-MAP = StageSpec("map", ("tasks/mapping", *_COMMON), ("voxels", "instances"))
+MAP = StageSpec("map", ("tasks/mapping", *_COMMON), ("voxels", "instances", "instance_matches"))
 CROPS = StageSpec("crops", ("tasks/crops", "tasks/mapping", *_COMMON), ("crops",))
 IMPORT_CROPS = StageSpec(
     "import_crops", ("tasks/import_crops", "tasks/photos", *_COMMON), ("crops", "photo_links")

@@ -19,7 +19,7 @@ from tasks.logs.discover import discover_logs
 from tasks.photos.folder import photos_table, scan_photo_folder
 from tasks.photos.task import merge_photos
 from tasks.registry import ModelRecord, register_model
-from tasks.warehouse.lock import WarehouseBusy, acquire_writer_lock
+from tasks.warehouse.lock import WarehouseBusy, acquire_writer_lock, writer_lock
 from tasks.warehouse.stages import StageKey, StageOutcome, record_stage_run
 from tasks.warehouse.store import write_partition
 
@@ -76,6 +76,25 @@ def test_a_second_writer_waits_or_refuses(tmp_path: Path) -> None:
         holder.kill()
         holder.wait()
     acquire_writer_lock(tmp_path, wait=False)  # free again once the holder is gone
+
+
+def test_a_served_flow_holds_the_lock_for_its_run_only(tmp_path: Path) -> None:
+    probe = (
+        "import sys; from pathlib import Path;"
+        "from tasks.warehouse.lock import WarehouseBusy, acquire_writer_lock\n"
+        f"try: acquire_writer_lock(Path({str(tmp_path)!r}), wait=False)\n"
+        "except WarehouseBusy: sys.exit(3)"
+    )
+
+    def other_writer() -> int:
+        return subprocess.run([sys.executable, "-c", probe], cwd=REPO).returncode
+
+    with writer_lock(tmp_path):
+        assert other_writer() == 3
+        with writer_lock(tmp_path):  # nested (a flow inside a CLI command): still held after
+            pass
+        assert other_writer() == 3
+    assert other_writer() == 0
 
 
 def _photo(path: Path, colour: tuple[int, int, int]) -> None:

@@ -16,6 +16,8 @@ import pytest
 from PIL import Image
 
 from schemas.tables import get_spec
+from tasks.locate.calibration import Calibration, calibration_path, save_calibration
+from tasks.locate.threshold import RULE
 from tasks.report import build_report, write_report
 from tasks.warehouse.store import write_partition
 
@@ -155,6 +157,16 @@ def build_warehouse(root: Path) -> None:
              ranks=[1, 1, 3])
     eval_run(root, "crossia-a", "crossia", "crossia-v1", 40, sr=0.9999, mrr=0.9876,
              ranks=[1, 1, 1])
+    save_calibration(calibration_path(root, ENV, "crossia-v1"), Calibration(
+        threshold=0.6125, precision=0.8125, recall=0.9375, absent_precision=0.9231,
+        absent_recall=0.75, n_in_map=16, n_not_in_map=16, top1_accuracy=0.6875,
+        n_calibration=16, rule=RULE, seed=0, model_version="crossia-v1", map_version=MAP,
+        deblur="none", fingerprint="fp-cal", created_ns=50))
+    save_calibration(calibration_path(root, ENV, "pretrained"), Calibration(
+        threshold=0.5, precision=0.5, recall=0.5, absent_precision=0.5, absent_recall=0.5,
+        n_in_map=2, n_not_in_map=2, top1_accuracy=0.5, n_calibration=2, rule=RULE, seed=0,
+        model_version="pretrained", map_version="map-older", deblur="none",
+        fingerprint="fp-old", created_ns=40))
 
 
 @pytest.fixture(scope="module")
@@ -184,6 +196,11 @@ def test_report_has_metrics_sections_and_embedded_images(warehouse: Path) -> Non
         assert label in html
     for anchor in ("metrics", "curves", "latent", "retrieval", "map", "quality"):
         assert f'<section id="{anchor}">' in html
+    locate = html[html.index('<section id="locate">'):html.index('<section id="map">')]
+    for number in ("0.613", "0.812", "0.938", "0.923", "0.750", "0.688"):
+        assert f">{number}<" in locate, number
+    assert "crossia-v1" in locate
+    assert locate.count("<tr>") == 2  # header + CrossIA: the other map's calibration is left out
     assert "no data" not in html.lower() and "yet." not in html
     images = _images(html)
     # 4 figures + 3 queries x (query photo + 5 results)

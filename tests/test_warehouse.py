@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import time
 from pathlib import Path
 
 import pyarrow as pa
@@ -14,6 +16,7 @@ from tasks.warehouse.catalog import connect, refresh_catalog
 from tasks.warehouse.fingerprint import fingerprint_json, source_fingerprint
 from tasks.warehouse.stages import StageKey, StageSpec, run_stage
 from tasks.warehouse.store import (
+    STALE_TEMP_S,
     partition_dir,
     partition_fingerprint,
     read_partition,
@@ -129,6 +132,18 @@ def test_a_killed_write_leaves_no_visible_file(
     d = partition_dir(tmp_path, "poses", {"env_id": "home", "log_id": "a"})
     assert sorted(p.name for p in d.iterdir()) == ["part-aaaaaaaaaaaaaaaa.parquet"]
     assert read_partition(tmp_path, "poses", {"env_id": "home", "log_id": "a"}).num_rows == 3
+
+
+def test_temp_files_of_killed_writers_are_removed_by_the_next_write(tmp_path: Path) -> None:
+    write_partition(tmp_path, "poses", _poses("a", 3), "a" * 64)
+    d = partition_dir(tmp_path, "poses", {"env_id": "home", "log_id": "a"})
+    stale, live = d / ".part-old.parquet.1.tmp", d / ".part-new.parquet.2.tmp"
+    stale.write_bytes(b"half a file")
+    live.write_bytes(b"being written")
+    past = time.time() - STALE_TEMP_S - 60
+    os.utime(stale, (past, past))
+    write_partition(tmp_path, "poses", _poses("a", 4), "b" * 64)
+    assert sorted(p.name for p in d.iterdir()) == [live.name, "part-bbbbbbbbbbbbbbbb.parquet"]
 
 
 def test_run_stage_caches_on_fingerprint(tmp_path: Path) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
@@ -15,13 +14,14 @@ from tasks.mapping.config import MapConfig
 from tasks.mapping.persist import load_map
 from tasks.segment.task import deblurred_rgb
 from tasks.stage_specs import CROPS
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import StageKey, run_stage
 from tasks.warehouse.store import read_partition
 
 
 @task(name="cut-crops", cache_policy=NO_CACHE)
 def crops_task(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     entry: LogEntry,
     inputs: dict[str, str],
     deblur: str,

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,6 +18,7 @@ from tasks.logs.manifest import LogEntry
 from tasks.registry import ModelRecord, find_model, load_weights, register_model
 from tasks.stage_specs import DEBLUR
 from tasks.warehouse.fingerprint import fingerprint_json, source_fingerprint
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import StageKey, run_stage
 from tasks.warehouse.store import read_partition
 
@@ -27,7 +27,7 @@ SHARPEST_PER_LOG = 40
 
 @task(name="train-deblur-net", cache_policy=NO_CACHE)
 def train_deblur_task(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     env_id: str,
     logs: list[LogEntry],
     frames_fps: dict[str, str],
@@ -72,7 +72,7 @@ def train_deblur_task(
 
 @task(name="deblur-log", cache_policy=NO_CACHE)
 def deblur_task(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     entry: LogEntry,
     frames_fp: str,
     method: str,

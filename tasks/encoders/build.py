@@ -15,6 +15,7 @@ from tasks.encoders.checkpoints import (
 )
 from tasks.encoders.efficientnet_lite import EfficientNetLite0
 from tasks.encoders.resnet import ResNet
+from tasks.warehouse.location import WarehouseFile
 
 
 def lite0_weights_path() -> Path:
@@ -45,8 +46,9 @@ def build_encoder(backbone: BackboneName, weights: Path | None = None) -> Encode
     return encoder
 
 
-def load_trained_encoder(path: Path) -> Encoder:
-    """Encoder from a saved TrainResult.state_dict (or any supported weight file), in eval mode."""
+def load_trained_encoder(path: WarehouseFile) -> Encoder:
+    """Encoder from a saved TrainResult.state_dict (or any supported weight file), in eval mode;
+    ``path`` may be the URL of a remote warehouse's weights."""
     parts = split_checkpoint(read_state_dict(path), str(path))
     encoder = _new(detect_backbone(parts.backbone, str(path)))
     load_strict(encoder, parts.backbone, str(path))

@@ -11,6 +11,8 @@ Formats recognised, by their keys:
 
 from __future__ import annotations
 
+import io
+import pickle
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +21,7 @@ import torch
 from torch import nn
 
 from tasks.encoders.base import BackboneName
+from tasks.warehouse.location import WarehouseFile, read_bytes
 
 StateDict = dict[str, torch.Tensor]
 
@@ -37,8 +40,16 @@ class CheckpointParts:
     predictor: StateDict | None = None
 
 
-def read_state_dict(path: Path) -> StateDict:
-    raw = torch.load(path, map_location="cpu", weights_only=True)
+def read_state_dict(path: WarehouseFile) -> StateDict:
+    """The named tensors of a weights file (a local path or a remote warehouse's URL)."""
+    source = path if isinstance(path, Path) else io.BytesIO(read_bytes(path))
+    try:
+        raw = torch.load(source, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:  # torch's own message suggests weights_only=False
+        raise CheckpointError(
+            f"{path}: refused, it holds objects other than tensors, which unpickling could use "
+            f"to run code ({_unpickler_reason(exc)}); only plain weights files are loaded"
+        ) from exc
     if isinstance(raw, Mapping) and "state_dict" in raw:
         raw = raw["state_dict"]
     if not isinstance(raw, Mapping) or not all(
@@ -46,6 +57,15 @@ def read_state_dict(path: Path) -> StateDict:
     ):
         raise CheckpointError(f"{path}: not a state dict of named tensors")
     return dict(raw)
+
+
+def _unpickler_reason(exc: Exception) -> str:
+    """'Unsupported global: GLOBAL exec ...' out of torch's long weights_only message."""
+    marker, text = "WeightsUnpickler error:", str(exc)
+    if marker not in text:
+        return type(exc).__name__
+    tail = text.split(marker, 1)[1].split("Check the documentation")[0]
+    return " ".join(tail.split()).split(". ")[0]
 
 
 def _take(sd: StateDict, prefix: str) -> StateDict:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -15,12 +14,18 @@ from tasks.encoders.embed import embed_images
 from tasks.encoders.versions import encoder_for
 from tasks.frame_codec import decode_rgb
 from tasks.stage_specs import EMBED
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import StageKey, run_stage
 
 
 @task(name="embed", cache_policy=NO_CACHE)
 def embed_task(
-    warehouse: Path, env_id: str, model_version: str, deblur: str, force: bool, progress: bool
+    warehouse: WarehouseRoot,
+    env_id: str,
+    model_version: str,
+    deblur: str,
+    force: bool,
+    progress: bool,
 ) -> dict[str, Any]:
     data = load_env_data(warehouse, env_id, deblur)
     encoder, size, weights_fp = encoder_for(warehouse, env_id, model_version)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -13,6 +12,7 @@ from tasks.encoders.build import build_encoder, lite0_weights_path, load_trained
 from tasks.encoders.preprocess import EVAL_RESIZE_RATIO
 from tasks.registry import find_model
 from tasks.warehouse.fingerprint import fingerprint_file
+from tasks.warehouse.location import WarehouseRoot, warehouse_file
 from tasks.warehouse.store import read_partition
 
 #: The ImageNet EfficientNet-Lite0 from the weights wheel, without fine-tuning.
@@ -20,7 +20,9 @@ PRETRAINED = "pretrained"
 PRETRAINED_SIZE = 224
 
 
-def encoder_for(warehouse: Path, env_id: str, model_version: str) -> tuple[Encoder, int, str]:
+def encoder_for(
+    warehouse: WarehouseRoot, env_id: str, model_version: str
+) -> tuple[Encoder, int, str]:
     """(encoder, eval input size, fingerprint of its weights)."""
     if model_version == PRETRAINED:
         path = lite0_weights_path()
@@ -29,7 +31,8 @@ def encoder_for(warehouse: Path, env_id: str, model_version: str) -> tuple[Encod
     if row is None:
         raise FileNotFoundError(f"no model {model_version!r} in environment {env_id!r}")
     size = round(int(_hyper(row, "input_size", 128)) / EVAL_RESIZE_RATIO)
-    return load_trained_encoder(warehouse / row["weights_path"]), size, model_version
+    weights = warehouse_file(warehouse, row["weights_path"])
+    return load_trained_encoder(weights), size, model_version
 
 
 def _hyper(row: dict[str, Any], key: str, default: Any) -> Any:
@@ -37,7 +40,7 @@ def _hyper(row: dict[str, Any], key: str, default: Any) -> Any:
 
 
 def read_embeddings(
-    warehouse: Path, env_id: str, model_version: str, map_version: str
+    warehouse: WarehouseRoot, env_id: str, model_version: str, map_version: str
 ) -> dict[str, np.ndarray]:
     """item_id -> unit vector for one model and map."""
     t = read_partition(

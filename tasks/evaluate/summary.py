@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from tasks.evaluate.tables import REPORT_NAMES
 from tasks.warehouse.catalog import connect, refresh_catalog
+from tasks.warehouse.location import WarehouseRoot
 
 _SQL = """
 SELECT r.run_id, r.method, r.shots, r.deblur, r.n_queries, r.sr, r.mrr, r.mr, r.mean_rank,
@@ -17,7 +17,9 @@ ORDER BY u.created_ns
 """
 
 
-def results_rows(root: Path, env_id: str, run_ids: list[str] | None = None) -> list[dict[str, Any]]:
+def results_rows(
+    root: WarehouseRoot, env_id: str, run_ids: list[str] | None = None
+) -> list[dict[str, Any]]:
     refresh_catalog(root)
     con = connect(root)
     try:

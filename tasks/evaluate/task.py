@@ -4,7 +4,6 @@ eval_runs / eval_ranks / eval_results tables."""
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from typing import Any
 
 import duckdb
@@ -21,6 +20,7 @@ from tasks.evaluate.tables import EvalRunInfo, build_eval_tables
 from tasks.frame_codec import decode_rgb
 from tasks.stage_specs import EVALUATE
 from tasks.warehouse.fingerprint import code_version
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import StageKey, run_stage, stage_fingerprint
 
 
@@ -33,7 +33,7 @@ def query_set(data: EnvData) -> tuple[pa.Table, np.ndarray]:
 
 
 def similarity(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     data: EnvData,
     queries: pa.Table,
     method: str,
@@ -53,7 +53,7 @@ def similarity(
 
 @task(name="evaluate", cache_policy=NO_CACHE)
 def evaluate_task(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     env_id: str,
     method: str,
     model_version: str | None,

@@ -13,11 +13,14 @@ from tasks.import_crops.dataset import import_crop_dataset
 from tasks.photos.task import merge_photos
 from tasks.stage_specs import IMPORT_CROPS
 from tasks.warehouse.fingerprint import fingerprint_paths
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import StageKey, run_stage, stage_fingerprint
 
 
 @task(name="import-crops", cache_policy=NO_CACHE)
-def import_crops_task(warehouse: Path, env_id: str, folder: Path, force: bool) -> dict[str, Any]:
+def import_crops_task(
+    warehouse: WarehouseRoot, env_id: str, folder: Path, force: bool
+) -> dict[str, Any]:
     inputs = {"dataset": fingerprint_paths([folder])}
     params = {"deblur": "none", "dataset": folder.resolve().name}
     fp = stage_fingerprint(IMPORT_CROPS, inputs, params, None)

@@ -40,6 +40,8 @@ def depth_png_from_file(path: Path, per_metre: float) -> bytes:
     header = png_header(data)
     if per_metre == MM_PER_METRE and header is not None and header[2:] == (16, GREY):
         return data
+    if not data:
+        raise DecodeError(f"{path} is empty")  # cv2.imdecode asserts on an empty buffer
     raw = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     if raw is None or raw.ndim != 2:
         raise DecodeError(f"{path} is not a single-channel depth image")

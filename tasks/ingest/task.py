@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any
 
 from prefect import task
@@ -13,12 +12,13 @@ from tasks.ingest import IngestOptions, LogMeta, ingest_log
 from tasks.logs.manifest import LogEntry
 from tasks.stage_specs import INGEST
 from tasks.warehouse.fingerprint import fingerprint_paths
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import StageKey, run_stage
 
 
 @task(name="ingest-log", cache_policy=NO_CACHE)
 def ingest_task(
-    warehouse: Path, entry: LogEntry, options: dict[str, Any], force: bool, progress: bool
+    warehouse: WarehouseRoot, entry: LogEntry, options: dict[str, Any], force: bool, progress: bool
 ) -> dict[str, Any]:
     opts = IngestOptions(**options)
     meta = LogMeta(robot_id=entry.robot_id, env_id=entry.env_id, log_id=entry.log_id)

@@ -14,11 +14,8 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 import time
-import uuid
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,6 +25,13 @@ from tasks.locate.context import LocateContext
 from tasks.locate.scoring import best_excluding, instance_scores
 from tasks.locate.threshold import RULE, choose_threshold, decision_rates
 from tasks.warehouse.fingerprint import fingerprint_json
+from tasks.warehouse.location import (
+    WarehouseFile,
+    WarehouseRoot,
+    read_bytes,
+    warehouse_file,
+    write_bytes_atomic,
+)
 from tasks.warehouse.store import safe_key
 
 I32 = NDArray[np.int32]
@@ -68,27 +72,21 @@ class Calibration:
         return cls(**d)
 
 
-def calibration_path(warehouse: Path, env_id: str, model_version: str) -> Path:
-    return warehouse / "models" / safe_key(env_id) / f"locate-{safe_key(model_version)}.json"
+def calibration_path(warehouse: WarehouseRoot, env_id: str, model_version: str) -> WarehouseFile:
+    return warehouse_file(
+        warehouse, f"models/{safe_key(env_id)}/locate-{safe_key(model_version)}.json"
+    )
 
 
-def save_calibration(path: Path, calibration: Calibration) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    try:
-        with tmp.open("w") as fh:
-            json.dump(calibration.to_dict(), fh, indent=2, sort_keys=True)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+def save_calibration(path: WarehouseFile, calibration: Calibration) -> None:
+    text = json.dumps(calibration.to_dict(), indent=2, sort_keys=True)
+    write_bytes_atomic(path, text.encode())
 
 
-def load_calibration(path: Path) -> Calibration | None:
+def load_calibration(path: WarehouseFile) -> Calibration | None:
     """The stored calibration, or None when it is missing or unreadable."""
     try:
-        return Calibration.from_dict(json.loads(path.read_text()))
+        return Calibration.from_dict(json.loads(read_bytes(path)))
     except FileNotFoundError:
         return None
     except (ValueError, TypeError) as exc:
@@ -186,7 +184,7 @@ def calibration_for(ctx: LocateContext) -> Calibration:
     return calibration
 
 
-def calibrate_threshold(warehouse: Path, env_id: str, model_version: str | None = None,
+def calibrate_threshold(warehouse: WarehouseRoot, env_id: str, model_version: str | None = None,
                         deblur: str = "none", seed: int = CALIBRATION_SEED) -> Calibration:
     """Calibrate (always recomputing) and store the threshold of one model on the current map."""
     ctx = LocateContext(warehouse, env_id, model_version, deblur)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import logging
 from functools import cached_property
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +20,7 @@ from tasks.encoders.preprocess import Image
 from tasks.encoders.versions import PRETRAINED, encoder_for, read_embeddings
 from tasks.frame_codec import decode_rgb
 from tasks.models_query import newest_models
+from tasks.warehouse.location import WarehouseRoot
 
 F32 = NDArray[np.float32]
 I32 = NDArray[np.int32]
@@ -31,7 +31,7 @@ PREFERRED_METHODS = ("crossia", "crossia_dann", "simview")
 log = logging.getLogger(__name__)
 
 
-def resolve_model_version(warehouse: Path, env_id: str, map_version: str,
+def resolve_model_version(warehouse: WarehouseRoot, env_id: str, map_version: str,
                           requested: str | None) -> str:
     """The requested version, else the newest model of the first preferred method trained on
     this map, else the pretrained encoder."""
@@ -47,7 +47,7 @@ def resolve_model_version(warehouse: Path, env_id: str, map_version: str,
 class LocateContext:
     """One environment's current data with the model chosen for it, embedding lazily."""
 
-    def __init__(self, warehouse: Path, env_id: str, model_version: str | None,
+    def __init__(self, warehouse: WarehouseRoot, env_id: str, model_version: str | None,
                  deblur: str) -> None:
         self.warehouse = warehouse
         self.data: EnvData = load_env_data(warehouse, env_id, deblur)

@@ -12,6 +12,7 @@ from tasks.locate.goal import GOAL_RADIUS_M, Goal, navigation_goal
 from tasks.locate.map_view import MapView, Point, load_map_view
 from tasks.locate.scoring import instance_scores, ranked
 from tasks.photos.loading import load_photo
+from tasks.warehouse.location import WarehouseRoot
 
 
 @dataclass(frozen=True)
@@ -71,8 +72,8 @@ def _linked_names(links: dict[str, int]) -> dict[int, str]:
     return names
 
 
-def locate_photo(warehouse: Path, env_id: str, photo: Path, model_version: str | None = None,
-                 deblur: str = "none", top_k: int = 5,
+def locate_photo(warehouse: WarehouseRoot, env_id: str, photo: Path,
+                 model_version: str | None = None, deblur: str = "none", top_k: int = 5,
                  start_xy: tuple[float, float] | None = None) -> LocateResult:
     """Rank the current map's instances for ``photo``; when the best passes the calibrated
     threshold, give its centroid and a navigation goal reachable from start_xy (where the robot

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
@@ -13,6 +12,7 @@ import pyarrow.compute as pc
 from tasks.mapping.config import MapConfig
 from tasks.mapping.occupancy import FloorGrid
 from tasks.mapping.persist import load_map
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.store import read_partition, read_table
 
 Point = tuple[float, float, float]
@@ -24,7 +24,7 @@ class MapView:
     grid: FloorGrid | None  # None when the map has no occupancy layer (imported crops)
 
 
-def _map_params(warehouse: Path, env_id: str, map_version: str) -> dict[str, Any]:
+def _map_params(warehouse: WarehouseRoot, env_id: str, map_version: str) -> dict[str, Any]:
     """MapConfig options the map stage ran with (floor height, robot height, ...)."""
     runs = read_table(warehouse, "stage_runs", filters=[("env_id", "=", env_id),
                                                         ("stage", "=", "map")])
@@ -42,7 +42,7 @@ def _layer_voxel_size(voxels: pa.Table, layer: str) -> float | None:
     return float(sizes[0]) if sizes else None
 
 
-def _floor_grid(warehouse: Path, env_id: str, map_version: str, voxels: pa.Table,
+def _floor_grid(warehouse: WarehouseRoot, env_id: str, map_version: str, voxels: pa.Table,
                 instances: pa.Table) -> FloorGrid | None:
     occupancy = _layer_voxel_size(voxels, "occupied")
     if occupancy is None:
@@ -54,7 +54,7 @@ def _floor_grid(warehouse: Path, env_id: str, map_version: str, voxels: pa.Table
     return load_map(voxels, instances, MapConfig(**params)).floor_grid()
 
 
-def load_map_view(warehouse: Path, env_id: str, map_version: str) -> MapView:
+def load_map_view(warehouse: WarehouseRoot, env_id: str, map_version: str) -> MapView:
     values = {"env_id": env_id, "map_version": map_version}
     instances = read_partition(warehouse, "instances", values)
     centroids = {

@@ -96,6 +96,8 @@ def encode_rgb_image(msg: Any) -> EncodedRgb:
 def encode_rgb_bytes(data: bytes) -> EncodedRgb:
     """JPEG bytes pass through unchanged (decoded once, in grey, to check them and score blur);
     any other format (PNG, ...) is decoded and re-encoded as a lossless PNG."""
+    if not data:
+        raise DecodeError("empty compressed image (0 bytes)")  # cv2.imdecode asserts on it
     buf = np.frombuffer(data, dtype=np.uint8)
     if data[:3] == JPEG_MAGIC:
         gray = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)

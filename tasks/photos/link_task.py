@@ -17,6 +17,7 @@ from tasks.encoders.build import build_encoder
 from tasks.encoders.embed import embed_images
 from tasks.encoders.versions import PRETRAINED_SIZE
 from tasks.frame_codec import decode_rgb
+from tasks.photos.carry import carried_manual_links
 from tasks.photos.links import (
     Link,
     apply_overrides,
@@ -26,6 +27,7 @@ from tasks.photos.links import (
     read_link_overrides,
 )
 from tasks.warehouse.fingerprint import fingerprint_file, fingerprint_json, source_fingerprint
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import (
     StageKey,
     StageOutcome,
@@ -43,7 +45,7 @@ RETRIEVAL_MARGIN = 0.05
 
 
 def retrieval_links(
-    warehouse: Path, env_id: str, map_version: str, margin: float
+    warehouse: WarehouseRoot, env_id: str, map_version: str, margin: float
 ) -> tuple[list[Link], dict[str, float]]:
     """Pretrained-encoder links: objects whose best instance does not stand out stay unlinked."""
     photos = read_table(warehouse, "photos", filters=[("env_id", "=", env_id)])
@@ -65,9 +67,25 @@ def retrieval_links(
     return linked.links, linked.unlinked
 
 
+def previous_manual_links(
+    warehouse: WarehouseRoot, env_id: str, map_version: str
+) -> list[Link]:
+    """Manual links of the map version this one was matched against, by this one's ids."""
+    matches = read_partition(
+        warehouse, "instance_matches", {"env_id": env_id, "map_version": map_version}
+    )
+    previous = sorted({v for v in matches["previous_map_version"].to_pylist() if v})
+    if not previous:
+        return []
+    links = read_partition(
+        warehouse, "photo_links", {"env_id": env_id, "map_version": previous[0]}
+    )
+    return carried_manual_links(links, matches)
+
+
 @task(name="link-photos", cache_policy=NO_CACHE)
 def link_photos_task(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     env_id: str,
     deblur: str,
     ground_truth: Path | None,
@@ -75,14 +93,17 @@ def link_photos_task(
     margin: float = RETRIEVAL_MARGIN,
 ) -> dict[str, Any]:
     """Ground truth of the demo world when given (benchmark mode), else pretrained retrieval;
-    a CSV of manual links overrides either."""
+    manual links of the previous map version, carried over by instance matches, override
+    either, and a CSV of manual links overrides all of them."""
     started = time.time_ns()
     map_version = current_map_version(warehouse, env_id, deblur)
     photos = read_table(
         warehouse, "photos", filters=[("env_id", "=", env_id)], columns=["fingerprint"]
     )
+    carried = previous_manual_links(warehouse, env_id, map_version)
     inputs = {
         "map": map_version,
+        "carried": [(lk.object_name, lk.instance_id) for lk in carried],
         "margin": margin,
         "photos": sorted(set(photos["fingerprint"].to_pylist())),
         "truth": fingerprint_file(ground_truth / "gt" / "objects.json") if ground_truth else None,
@@ -107,6 +128,7 @@ def link_photos_task(
         unlinked = {n: 0.0 for n in truth.targets if n not in {lk.object_name for lk in links}}
     else:
         links, unlinked = retrieval_links(warehouse, env_id, map_version, margin)
+    links = apply_overrides(links, carried)
     if overrides is not None:
         links = apply_overrides(links, read_link_overrides(overrides))
     # An instance no frame shows large enough has no crops: nothing to retrieve it by.
@@ -125,6 +147,7 @@ def link_photos_task(
         "linked": len(links),
         "unlinked": sorted(unlinked),
         "linked_instance_without_crops": sorted(without),
+        "carried_manual": [lk.object_name for lk in carried],
         "link_source": sources,
         "cached": False,
     }

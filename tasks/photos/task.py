@@ -13,11 +13,12 @@ from prefect.cache_policies import NO_CACHE
 
 from tasks.photos.folder import photos_table, scan_photo_folder
 from tasks.warehouse.fingerprint import fingerprint_json, fingerprint_paths
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import StageKey, StageOutcome, last_run_fingerprint, record_stage_run
 from tasks.warehouse.store import read_partition, write_partition
 
 
-def merge_photos(root: Path, env_id: str, new: pa.Table) -> dict[str, int]:
+def merge_photos(root: WarehouseRoot, env_id: str, new: pa.Table) -> dict[str, int]:
     """Add photos to each object's partition; a photo already there (same bytes) is kept once.
 
     Each object's partition is rewritten atomically and fingerprinted by its sorted photo ids,
@@ -47,7 +48,7 @@ def merge_photos(root: Path, env_id: str, new: pa.Table) -> dict[str, int]:
 
 
 @task(name="add-photos", cache_policy=NO_CACHE)
-def photos_add_task(warehouse: Path, env_id: str, folder: Path) -> dict[str, Any]:
+def photos_add_task(warehouse: WarehouseRoot, env_id: str, folder: Path) -> dict[str, Any]:
     started = time.time_ns()
     folder_fp = fingerprint_paths([folder])
     if last_run_fingerprint(warehouse, env_id, "photos") == folder_fp:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any
 
 from prefect import task
@@ -12,13 +11,19 @@ from prefect.cache_policies import NO_CACHE
 from tasks.logs.manifest import LogEntry
 from tasks.poses import PoseConfig, estimate_poses
 from tasks.stage_specs import POSES
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import StageKey, run_stage
 from tasks.warehouse.store import read_partition
 
 
 @task(name="estimate-poses", cache_policy=NO_CACHE)
 def poses_task(
-    warehouse: Path, entry: LogEntry, frames_fp: str, method: str, force: bool, progress: bool
+    warehouse: WarehouseRoot,
+    entry: LogEntry,
+    frames_fp: str,
+    method: str,
+    force: bool,
+    progress: bool,
 ) -> dict[str, Any]:
     config = PoseConfig(method=method)  # type: ignore[arg-type]
     values = {"env_id": entry.env_id, "log_id": entry.log_id}

@@ -21,7 +21,8 @@ from numpy.typing import NDArray
 from schemas.tables import TABLES
 from tasks.datasets import DataError, current_map_version
 from tasks.evaluate.tables import METHODS, REPORT_NAMES
-from tasks.warehouse.catalog import view_sql
+from tasks.warehouse.catalog import attach_filesystem, view_sql
+from tasks.warehouse.location import WarehouseRoot
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
@@ -42,9 +43,10 @@ def method_label(method: str) -> str:
 class Warehouse:
     """Read-only SQL over a warehouse's tables."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: WarehouseRoot) -> None:
         self.root = root
         self._con = duckdb.connect()
+        attach_filesystem(self._con, root)
         for spec in TABLES.values():
             self._con.execute(view_sql(root, spec))
 

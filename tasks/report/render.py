@@ -1,10 +1,9 @@
-"""Write an environment's report: one self-contained static HTML file."""
+"""Write an environment's report: one self-contained static HTML file (an object of the store
+for a remote warehouse)."""
 
 from __future__ import annotations
 
-import os
 import time
-import uuid
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -12,6 +11,12 @@ from pathlib import Path
 from tasks.report import sections
 from tasks.report.data import MetricRow, Warehouse
 from tasks.report.page import document
+from tasks.warehouse.location import (
+    WarehouseFile,
+    WarehouseRoot,
+    warehouse_file,
+    write_bytes_atomic,
+)
 from tasks.warehouse.store import safe_key
 
 LATEST = "report-latest.html"
@@ -19,30 +24,18 @@ LATEST = "report-latest.html"
 
 @dataclass(frozen=True)
 class Report:
-    path: Path
+    path: WarehouseFile
     metrics: list[MetricRow]
     map_version: str | None
     seconds: float
 
 
-def report_dir(warehouse: Path, env_id: str) -> Path:
-    return warehouse / "reports" / safe_key(env_id)
+def report_file(warehouse: WarehouseRoot, env_id: str, name: str) -> WarehouseFile:
+    """A file of the environment's report folder, ``<warehouse>/reports/<env_id>/``."""
+    return warehouse_file(warehouse, f"reports/{safe_key(env_id)}/{name}")
 
 
-def atomic_write(path: Path, content: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    try:
-        with tmp.open("w", encoding="utf-8") as fh:
-            fh.write(content)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def build_report(warehouse: Path, env_id: str, run_ids: list[str] | None = None,
+def build_report(warehouse: WarehouseRoot, env_id: str, run_ids: list[str] | None = None,
                  out: Path | None = None, ground_truth: Path | None = None) -> Report:
     """Render the report and write it to ``out``, or to a timestamped file in the
     environment's report folder that ``report-latest.html`` then mirrors."""
@@ -55,6 +48,7 @@ def build_report(warehouse: Path, env_id: str, run_ids: list[str] | None = None,
             sections.curves_section(ctx),
             sections.latent_section(ctx),
             sections.retrieval_section(ctx),
+            sections.locate_section(ctx),
             sections.map_section(ctx, ground_truth),
             sections.quality_section(ctx),
         ]
@@ -64,22 +58,23 @@ def build_report(warehouse: Path, env_id: str, run_ids: list[str] | None = None,
                                           if run_ids is None else ""),
             f"warehouse: {warehouse}",
             f"generated {now.isoformat(timespec='seconds')}"]
-    html = document(f"bridgenav report: {env_id}", meta, parts)
+    html = document(f"bridgenav report: {env_id}", meta, parts).encode("utf-8")
+    path: WarehouseFile
     if out is None:
-        folder = report_dir(warehouse, env_id)
-        path = folder / f"report-{now.strftime('%Y%m%dT%H%M%SZ')}.html"
-        atomic_write(path, html)
-        atomic_write(folder / LATEST, html)
+        path = report_file(warehouse, env_id, f"report-{now.strftime('%Y%m%dT%H%M%SZ')}.html")
+        write_bytes_atomic(path, html)
+        write_bytes_atomic(report_file(warehouse, env_id, LATEST), html)
     else:
         path = out
-        atomic_write(path, html)
+        write_bytes_atomic(path, html)
     return Report(path, ctx.metrics, ctx.map_version, time.perf_counter() - started)
 
 
-def write_report(warehouse: Path, env_id: str, run_ids: list[str] | None = None,
-                 out: Path | None = None, ground_truth: Path | None = None) -> Path:
+def write_report(warehouse: WarehouseRoot, env_id: str, run_ids: list[str] | None = None,
+                 out: Path | None = None, ground_truth: Path | None = None) -> WarehouseFile:
     """Write the report (to ``out``, else to ``<warehouse>/reports/<env_id>/report-<UTC
-    timestamp>.html`` and ``report-latest.html``) and return its path.
+    timestamp>.html`` and ``report-latest.html``) and return its path (a URL for a remote
+    warehouse).
 
     ``run_ids`` picks the evaluation runs of the metrics table (default: the newest run of each
     method, shots and deblur option); ``ground_truth`` is a generated world's gt/objects.json

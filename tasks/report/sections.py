@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from tasks.locate.calibration import calibration_path, load_calibration
 from tasks.report import data, figures, page
 from tasks.report.analysis import Retrieval, choose_queries, pca_2d, retrieve, subsample
 
@@ -216,3 +217,32 @@ def quality_section(ctx: Context) -> page.Section:
         f"{len(q.frame_blur)} frames with a blur score, {len(q.crop_blur)} crops with one; "
         f"{empty} of {len(q.crops_per_instance)} instances have no crop. Blur score: variance "
         "of the Laplacian (higher is sharper)."))
+
+
+LOCATE_HEADERS = ("model", "method", "threshold", "precision (in map)", "recall (in map)",
+                  "precision (not in map)", "recall (not in map)", "queries in map",
+                  "queries not in map", "top-1 accuracy", "calibration queries")
+LOCATE_NUMERIC = (False, False) + (True,) * 9
+
+
+def locate_section(ctx: Context) -> page.Section:
+    title = 'Locate: the "not in the map" threshold'
+    rows = []
+    for model_version, method in ctx.models:
+        c = load_calibration(calibration_path(ctx.wh.root, ctx.env_id, model_version))
+        if c is None or c.map_version != ctx.map_version:
+            continue
+        rows.append([model_version, data.method_label(method), _fmt(c.threshold),
+                     _fmt(c.precision), _fmt(c.recall), _fmt(c.absent_precision),
+                     _fmt(c.absent_recall), str(c.n_in_map), str(c.n_not_in_map),
+                     _fmt(c.top1_accuracy), str(c.n_calibration)])
+    if not rows:
+        return page.Section("locate", title, page.note("No calibrated model for this map yet."))
+    return page.Section("locate", title, page.table(LOCATE_HEADERS, rows, LOCATE_NUMERIC)
+                        + page.caption(
+        "Threshold on the best instance score, chosen on one half of the query photos and "
+        "measured on the other half. In map: queries whose object has its instance; not in "
+        "map: the same queries with that instance removed from the candidates (an object the "
+        "map does not hold). Precision and recall are of the answer \"in the map\" (score at "
+        "or above the threshold) and of \"not in the map\"; top-1 accuracy says how often the "
+        "best instance is the right one."))

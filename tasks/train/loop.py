@@ -4,6 +4,11 @@ Two ways to get the backbone features of a batch, sharing everything else (pairs
 optimiser, schedule): "off" augments every view anew and runs the whole backbone (the paper's
 loop); "augmented" runs the frozen stages once, before training, on `augment_copies` seeded
 augmentations of every image, and each step runs only the last stage on cached maps.
+
+In a process group of several ranks (see tasks.train.distributed) the step runs under
+DistributedDataParallel: every rank draws the whole global batch's randomness, trains on its
+slice (tasks.train.sharding), and the trainable BatchNorm layers normalise over the global
+batch, so the run follows the single-process one up to float rounding.
 """
 
 from __future__ import annotations
@@ -15,7 +20,10 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 import torch
+import torch.distributed as dist
 import torch.nn.functional as F
+from torch import nn
+from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
 from tasks.encoders import Encoder, build_encoder
@@ -27,10 +35,13 @@ from tasks.train.augment import build_augment
 from tasks.train.config import TrainConfig
 from tasks.train.dann import reversal_weight, reverse_grad
 from tasks.train.data import TrainData
+from tasks.train.distributed import active_rank
+from tasks.train.global_batchnorm import globalise_batchnorm
 from tasks.train.losses import PairLoss, pair_loss
 from tasks.train.model import FineTuneModel
 from tasks.train.pairs import Pairs, epoch_pairs
 from tasks.train.result import EpochLosses, TrainResult
+from tasks.train.sharding import shard
 
 
 @contextmanager
@@ -60,8 +71,9 @@ def _pretrained_heads(config: TrainConfig) -> CheckpointParts | None:
 
 CACHE_BATCH = 128
 
-# Pooled backbone features (f1, f2) of a batch's two views, with gradient through the last stage.
-ViewFeatures = Callable[[Pairs], tuple[torch.Tensor, torch.Tensor]]
+# Pooled backbone features (f1, f2) of some rows of a batch's two views, with gradient through
+# the last stage; the randomness is drawn for the whole batch, whichever rows are kept.
+ViewFeatures = Callable[[Pairs, slice], tuple[torch.Tensor, torch.Tensor]]
 
 
 @dataclass(frozen=True)
@@ -100,13 +112,13 @@ def fresh_view_features(
 ) -> ViewFeatures:
     """The paper's loop: augment both views anew and run the whole backbone every step."""
 
-    def view(idx: torch.Tensor) -> torch.Tensor:
+    def view(idx: torch.Tensor, rows: slice) -> torch.Tensor:
         x = pool[idx].to(dev, non_blocking=True).float().div_(255)
-        out: torch.Tensor = augment(x)
+        out: torch.Tensor = augment(x)[rows]
         f: torch.Tensor = encoder(out.contiguous(memory_format=torch.channels_last))
         return f
 
-    return lambda batch: (view(batch.first), view(batch.second))
+    return lambda batch, rows: (view(batch.first, rows), view(batch.second, rows))
 
 
 def build_feature_cache(
@@ -157,21 +169,47 @@ def cached_view_features(
         )
         return f
 
-    def features(batch: Pairs) -> tuple[torch.Tensor, torch.Tensor]:
+    def features(batch: Pairs, rows: slice) -> tuple[torch.Tensor, torch.Tensor]:
         size = (len(batch),)
         c1 = torch.randint(copies, size, generator=generator)
         c2 = torch.randint(copies, size, generator=generator)
         if copies > 1:
             shift = torch.randint(1, copies, size, generator=generator)
             c2 = torch.where(batch.first == batch.second, (c1 + shift) % copies, c2)
-        return view(batch.first, c1), view(batch.second, c2)
+        return view(batch.first[rows], c1[rows]), view(batch.second[rows], c2[rows])
 
     return features
+
+
+class TrainStep(nn.Module):
+    """A step's features and loss as one forward, so DistributedDataParallel sees the whole
+    computation that touches the trainable parameters."""
+
+    def __init__(
+        self, model: FineTuneModel, features: ViewFeatures, n_crops: int, config: TrainConfig
+    ) -> None:
+        super().__init__()
+        self.model = model
+        self.features = features
+        self.n_crops = n_crops
+        self.config = config
+
+    def forward(self, batch: Pairs, rows: slice, reversal: float) -> StepLoss:
+        f1, f2 = self.features(batch, rows)
+        local = Pairs(batch.first[rows], batch.second[rows], batch.labels[rows])
+        return step_loss(self.model, f1, f2, local, self.n_crops, reversal, self.config)
+
+
+def _global_sums(sums: dict[str, float], dev: torch.device) -> dict[str, float]:
+    total = torch.tensor(list(sums.values()), dtype=torch.float64, device=dev)
+    dist.all_reduce(total)
+    return dict(zip(sums, total.tolist(), strict=True))
 
 
 def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) -> TrainResult:
     start = time.perf_counter()
     tune_malloc()
+    rank = active_rank()
     dev = _device(config)
     use_amp = config.amp == "on" or (config.amp == "auto" and dev.type == "cuda")
     use_cache = config.uses_feature_cache(dev.type)
@@ -193,6 +231,13 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
             encoder, len(class_ids), config.method == "crossia_dann", _pretrained_heads(config)
         ).to(dev)
         model.encoder.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        global_bns = (
+            []
+            if rank is None
+            else globalise_batchnorm(
+                model, [model.encoder.last_stage(), model.projector, model.predictor]
+            )
+        )
         params = model.trainable_parameters()
         optimizer = torch.optim.SGD(
             params,
@@ -230,6 +275,14 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
         total_steps = sum(len(b) for b in epoch_batches)
         step, n_images, train_s = 0, 0, 0.0
         curve: list[EpochLosses] = []
+        train_step = TrainStep(model, features, n_crops, config)
+        run_step: nn.Module = (
+            train_step
+            if rank is None
+            # Global BatchNorm statistics keep the ranks' buffers identical: no per-step broadcast.
+            else DistributedDataParallel(train_step, forward_sync_buffers=False)
+        )
+        rank_index, world_size = (rank.rank, rank.world_size) if rank else (0, 1)
         model.train()
         for epoch, batches in enumerate(epoch_batches):
             lr = config.effective_lr * 0.5 * (1.0 + math.cos(math.pi * epoch / config.epochs))
@@ -241,22 +294,27 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
             for batch in tqdm(batches, desc=f"epoch {epoch + 1}", disable=not progress):
                 if model.domain_head is not None:
                     weight = reversal_weight(step / total_steps, config.dann.gamma)
+                part = shard(len(batch), rank_index, world_size)
+                for bn in global_bns:
+                    bn.synced = part.synced
                 with torch.autocast(dev.type, enabled=use_amp):
-                    f1, f2 = features(batch)
-                    loss = step_loss(model, f1, f2, batch, n_crops, weight or 0.0, config)
+                    loss: StepLoss = run_step(batch, part.rows, weight or 0.0)
                 optimizer.zero_grad(set_to_none=True)
-                scaled: torch.Tensor = scaler.scale(loss.total)
+                objective = loss.total if part.loss_weight == 1.0 else loss.total * part.loss_weight
+                scaled: torch.Tensor = scaler.scale(objective)
                 scaled.backward()  # type: ignore[no-untyped-call]
                 scaler.step(optimizer)
                 scaler.update()
-                sums["total"] += loss.total.item()
-                sums["sim"] += loss.pair.sim.item()
-                sums["ce"] += loss.pair.ce.item()
+                sums["total"] += part.share * loss.total.item()
+                sums["sim"] += part.share * loss.pair.sim.item()
+                sums["ce"] += part.share * loss.pair.ce.item()
                 if loss.domain is not None:
-                    sums["domain"] += loss.domain.item()
+                    sums["domain"] += part.share * loss.domain.item()
                 step += 1
                 n_images += 2 * len(batch)
             train_s += time.perf_counter() - epoch_start
+            if rank is not None:
+                sums = _global_sums(sums, dev)
             n = max(len(batches), 1)
             curve.append(
                 EpochLosses(

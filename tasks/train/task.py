@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
@@ -15,7 +14,9 @@ from tasks.datasets import DataError, EnvData, load_env_data
 from tasks.frame_codec import decode_rgb
 from tasks.registry import ModelRecord, find_model, register_model
 from tasks.stage_specs import TRAIN
-from tasks.train import InstanceId, Method, TrainConfig, TrainData, train_encoder
+from tasks.train import InstanceId, Method, TrainConfig, TrainData, TrainResult, train_encoder
+from tasks.train.distributed import process_count, train_with_torchrun
+from tasks.warehouse.location import WarehouseRoot, state_dir
 from tasks.warehouse.stages import StageKey, StageOutcome, record_stage_run, stage_fingerprint
 
 
@@ -32,13 +33,26 @@ def train_data(data: EnvData, shots: int | None, with_photos: bool) -> TrainData
     )
 
 
+SCRATCH = ".scratch"
+
+
+def train_model(
+    warehouse: WarehouseRoot, data: TrainData, config: TrainConfig, nproc: int, progress: bool
+) -> TrainResult:
+    """In this process, or in `nproc` torchrun processes handing off through a scratch folder
+    on this machine (in the warehouse's state folder)."""
+    if nproc == 1:
+        return train_encoder(data, config, progress=progress)
+    return train_with_torchrun(data, config, nproc, state_dir(warehouse) / SCRATCH, progress)
+
+
 def model_version_for(method: str, shots: int | None, fingerprint: str) -> str:
     return f"{method}-{shots if shots is not None else 'all'}shot-{fingerprint[:10]}"
 
 
 @task(name="train-encoder", cache_policy=NO_CACHE)
 def train_task(
-    warehouse: Path,
+    warehouse: WarehouseRoot,
     env_id: str,
     method: str,
     shots: int | None,
@@ -46,8 +60,12 @@ def train_task(
     overrides: dict[str, Any],
     seed: int,
     progress: bool,
+    nproc: int | None = None,
 ) -> dict[str, Any]:
-    """The model version for this data and config; trained only if not yet registered."""
+    """The model version for this data and config; trained only if not yet registered.
+
+    `nproc` training processes (None: one per GPU when there are several, else this process);
+    the count is not part of the version: it changes the weights only by float rounding."""
     started = time.time_ns()
     data = load_env_data(warehouse, env_id, deblur)
     if method != "simview" and data.photo_split("train").num_rows == 0:
@@ -68,8 +86,9 @@ def train_task(
         "shots": shots_used,
     }
     if not cached:
-        result = train_encoder(
-            train_data(data, shots, method != "simview"), config, progress=progress
+        processes = process_count(nproc, config.device)
+        result = train_model(
+            warehouse, train_data(data, shots, method != "simview"), config, processes, progress
         )
         register_model(
             warehouse,
@@ -87,7 +106,9 @@ def train_task(
             ),
             result.state_dict,
         )
-        detail.update(wall_s=round(result.wall_s, 1), images_per_s=result.images_per_s)
+        detail.update(
+            wall_s=round(result.wall_s, 1), images_per_s=result.images_per_s, processes=processes
+        )
     record_stage_run(
         warehouse,
         StageKey(env_id),

@@ -1,4 +1,10 @@
-"""The DuckDB catalog: one view per table over its Parquet files, for analysts and metrics SQL."""
+"""The DuckDB catalog: one view per table over its Parquet files, for analysts and metrics SQL.
+
+The catalog file is machine-local state (``<state dir>/bridgenav.duckdb``; for a local
+warehouse that is the warehouse itself).  For an object-store warehouse its views read
+``<protocol>://...`` globs through fsspec, so every connection needs the warehouse's
+filesystem registered: open it with :func:`connect`, e.g. ``connect("s3://bucket/wh")``.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +14,8 @@ import duckdb
 import pyarrow as pa
 
 from schemas.tables import TABLES, TableSpec
-from tasks.warehouse.store import table_dir
+from tasks.warehouse.location import RemoteWarehouse, WarehouseRoot, open_warehouse, state_dir
+from tasks.warehouse.store import PART_GLOB, table_dir, table_files
 
 CATALOG_NAME = "bridgenav.duckdb"
 
@@ -35,31 +42,48 @@ def duckdb_type(t: pa.DataType) -> str:
     raise TypeError(f"no DuckDB type for {t}")
 
 
-def view_sql(root: Path, spec: TableSpec) -> str:
-    d = table_dir(root, spec.name)
-    cols = ", ".join(f"CAST(NULL AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema)
-    if d.is_dir() and any(d.rglob("part-*.parquet")):
-        glob = (d / "**" / "part-*.parquet").as_posix().replace("'", "''")
+def _glob(root: WarehouseRoot, table: str) -> str | None:
+    """The read_parquet glob of a table's files, or None when it has none yet."""
+    if isinstance(root, RemoteWarehouse):
+        return root.uri("tables", table, "**", PART_GLOB) if table_files(root, table) else None
+    d = table_dir(root, table)
+    if d.is_dir() and any(d.rglob(PART_GLOB)):
+        return (d / "**" / PART_GLOB).as_posix()
+    return None
+
+
+def view_sql(root: WarehouseRoot, spec: TableSpec) -> str:
+    glob = _glob(root, spec.name)
+    if glob is not None:
         casts = ", ".join(
             f"CAST({f.name} AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema
         )
+        quoted = glob.replace("'", "''")
         return (
             f"CREATE OR REPLACE VIEW {spec.name} AS SELECT {casts} FROM "
-            f"read_parquet('{glob}', hive_partitioning = false, union_by_name = true)"
+            f"read_parquet('{quoted}', hive_partitioning = false, union_by_name = true)"
         )
+    cols = ", ".join(f"CAST(NULL AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema)
     return f"CREATE OR REPLACE VIEW {spec.name} AS SELECT {cols} WHERE false"
 
 
-def catalog_path(root: Path) -> Path:
-    return root / CATALOG_NAME
+def attach_filesystem(con: duckdb.DuckDBPyConnection, root: WarehouseRoot) -> None:
+    """Let ``con`` read a remote warehouse's files (a no-op for a local one)."""
+    if isinstance(root, RemoteWarehouse):
+        con.register_filesystem(root.fs)
 
 
-def refresh_catalog(root: Path) -> Path:
+def catalog_path(root: WarehouseRoot) -> Path:
+    return state_dir(root) / CATALOG_NAME
+
+
+def refresh_catalog(root: WarehouseRoot) -> Path:
     """Create or refresh every view; tables with no files yet get an empty, typed view."""
-    root.mkdir(parents=True, exist_ok=True)
+    state_dir(root).mkdir(parents=True, exist_ok=True)
     path = catalog_path(root)
     con = duckdb.connect(str(path))
     try:
+        attach_filesystem(con, root)
         for spec in TABLES.values():
             con.execute(view_sql(root, spec))
     finally:
@@ -67,8 +91,12 @@ def refresh_catalog(root: Path) -> Path:
     return path
 
 
-def connect(root: Path, read_only: bool = True) -> duckdb.DuckDBPyConnection:
-    path = catalog_path(root)
+def connect(root: WarehouseRoot | str, read_only: bool = True) -> duckdb.DuckDBPyConnection:
+    """A connection to the catalog; ``root`` may be a path or a warehouse URL."""
+    where = open_warehouse(root) if isinstance(root, str) else root
+    path = catalog_path(where)
     if not path.exists():
-        refresh_catalog(root)
-    return duckdb.connect(str(path), read_only=read_only)
+        refresh_catalog(where)
+    con = duckdb.connect(str(path), read_only=read_only)
+    attach_filesystem(con, where)
+    return con

@@ -6,6 +6,8 @@ import fcntl
 import os
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import IO
 
@@ -50,3 +52,20 @@ def acquire_writer_lock(
     fh.write(f"pid {os.getpid()}")
     fh.flush()
     _HELD[path] = fh
+
+
+@contextmanager
+def writer_lock(root: Path, wait: bool = True) -> Iterator[None]:
+    """Hold the writer lock for a block (a served flow run), unless this process holds it
+    already (the CLI takes it for the life of the command)."""
+    path = (root / ".writer.lock").resolve()
+    if path in _HELD:
+        yield
+        return
+    acquire_writer_lock(root, wait=wait)
+    try:
+        yield
+    finally:
+        fh = _HELD.pop(path)
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+        fh.close()

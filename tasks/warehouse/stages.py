@@ -11,12 +11,13 @@ import json
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
 
+from tasks.warehouse.failpoints import failpoint
 from tasks.warehouse.fingerprint import code_version, fingerprint_json, source_fingerprint
+from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.store import partition_fingerprint, read_table, write_partition
 
 
@@ -66,7 +67,10 @@ def stage_fingerprint(
 
 
 def is_cached(
-    root: Path, spec: StageSpec, partitions: Sequence[Mapping[str, object]], fingerprint: str
+    root: WarehouseRoot,
+    spec: StageSpec,
+    partitions: Sequence[Mapping[str, object]],
+    fingerprint: str,
 ) -> bool:
     """True when every output partition already holds rows made from this fingerprint."""
     return all(
@@ -77,7 +81,7 @@ def is_cached(
 
 
 def record_stage_run(
-    root: Path,
+    root: WarehouseRoot,
     key: StageKey,
     outcome: StageOutcome,
     params: Mapping[str, Any],
@@ -110,7 +114,7 @@ def record_stage_run(
 
 
 def run_stage(
-    root: Path,
+    root: WarehouseRoot,
     spec: StageSpec,
     key: StageKey,
     *,
@@ -136,6 +140,7 @@ def run_stage(
         outcome = StageOutcome(spec.name, fp, cached=True)
     else:
         tables, detail = compute(fp)
+        failpoint(f"stage:{spec.name}:computed")
         meta = {
             "inputs": dict(inputs),
             "params": dict(params),
@@ -154,7 +159,7 @@ def run_stage(
     return outcome
 
 
-def last_run_fingerprint(root: Path, env_id: str, stage: str) -> str | None:
+def last_run_fingerprint(root: WarehouseRoot, env_id: str, stage: str) -> str | None:
     """Fingerprint of the newest successful run of an environment-level stage."""
     runs = read_table(root, "stage_runs", filters=[("env_id", "=", env_id), ("stage", "=", stage)])
     done = [

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import datetime as dt
 import json
-from pathlib import Path
 from typing import Any
 
 from tasks.stage_specs import STAGES
 from tasks.warehouse.catalog import connect, refresh_catalog
+from tasks.warehouse.location import WarehouseRoot, exists
 from tasks.warehouse.store import partition_fingerprint
 
 _LATEST = """
@@ -23,8 +23,8 @@ ORDER BY env_id, log_id NULLS FIRST, finished_ns
 """
 
 
-def stage_status(root: Path) -> list[dict[str, Any]]:
-    if not root.exists():
+def stage_status(root: WarehouseRoot) -> list[dict[str, Any]]:
+    if not exists(root):
         return []
     refresh_catalog(root)
     con = connect(root)
@@ -44,7 +44,7 @@ def stage_status(root: Path) -> list[dict[str, Any]]:
     return out
 
 
-def _cache_state(root: Path, run: dict[str, Any]) -> str:
+def _cache_state(root: WarehouseRoot, run: dict[str, Any]) -> str:
     """'current' when the stage's output partitions still hold its latest fingerprint."""
     spec = STAGES.get(run["stage"])
     if run["status"] == "failed":
