@@ -35,6 +35,7 @@ class ModelRecord:
     input_fingerprints: dict[str, str]
     curve: list[dict[str, float]] | list[float]
     wall_s: float
+    fingerprint: str | None = None  # the training run's inputs; default: the version id
 
 
 def weights_relpath(env_id: str, model_version: str) -> str:
@@ -81,9 +82,9 @@ def register_model(
         "wall_s": [record.wall_s],
         "weights_path": [rel],
         "created_ns": [time.time_ns()],
-        "fingerprint": [record.model_version],
+        "fingerprint": [record.fingerprint or record.model_version],
     }
-    write_partition(root, "models", pa.table(row), record.model_version)
+    write_partition(root, "models", pa.table(row), record.fingerprint or record.model_version)
     return saved
 
 

@@ -18,6 +18,7 @@ from tasks.logs.discover import discover_logs
 from tasks.logs.fixtures import sevenscenes_to_log
 from tasks.photos.task import photos_add_task
 from tasks.warehouse.catalog import connect
+from tasks.warehouse.status import stage_status
 from tasks.warehouse.store import read_table
 
 ENV = "home"
@@ -116,6 +117,9 @@ def test_nightly_runs_every_stage_and_writes_a_report(
     calibration = env["locate_calibration"][0]
     assert calibration["model_version"] == env["models"]["crossia"]["model_version"]
     assert _count(warehouse, "SELECT count(*) FROM eval_results") == 3
+    cache = {r["stage"]: r["cache"] for r in stage_status(warehouse)}
+    for stage in ("ingest", "poses", "segment", "map", "crops", "train", "embed", "evaluate"):
+        assert cache[stage] == "current", (stage, cache[stage])
     computed = _computed(warehouse)
     for stage in ("ingest", "poses", "segment", "map", "crops", "train", "embed", "evaluate",
                   "report"):

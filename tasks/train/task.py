@@ -96,13 +96,14 @@ def train_task(
                 env_id=env_id,
                 model_version=version,
                 method=method,
-                shots=shots,
+                shots=shots_used,  # photos per object actually used, as evaluations record
                 backbone=config.backbone,
                 hyperparams=params,
                 seed=seed,
                 input_fingerprints={**inputs, "map_version": data.map_version},
                 curve=[asdict(e) for e in result.curve],
                 wall_s=result.wall_s,
+                fingerprint=fp,
             ),
             result.state_dict,
         )
