@@ -19,6 +19,7 @@ import pyarrow as pa
 from numpy.typing import NDArray
 
 from schemas.tables import TABLES
+from tasks.benchmark.ground_truth import WorldTruth, map_from_world
 from tasks.datasets import DataError, current_map_version
 from tasks.evaluate.tables import METHODS, REPORT_NAMES
 from tasks.warehouse.catalog import attach_filesystem, view_sql
@@ -308,10 +309,33 @@ class TruthObject:
 
 
 def ground_truth_targets(path: Path) -> list[TruthObject]:
-    """Targets of a generated world's ``gt/objects.json`` (the file, gt/ or the world folder)."""
+    """Targets of a generated world's ``gt/objects.json`` (the file, gt/ or the world folder),
+    in the world's frame."""
     for candidate in (path, path / "objects.json", path / "gt" / "objects.json"):
         if candidate.is_file():
             records = json.loads(candidate.read_text())
             return [TruthObject(r["name"], float(r["centre"][0]), float(r["centre"][1]))
                     for r in records if r.get("is_target")]
     raise FileNotFoundError(f"no objects.json at {path}")
+
+
+def targets_in_map_frame(wh: Warehouse, env_id: str, path: Path) -> tuple[list[TruthObject], bool]:
+    """The targets moved into the map's frame (which starts wherever the robot's odometry
+    did) by the rigid fit of the world's camera poses to the log's; the world frame when the
+    world has no camera poses matching the log. The flag says whether they were aligned."""
+    truth = ground_truth_targets(path)
+    world = next((p for p in (path, path.parent, path.parent.parent)
+                  if (p / "gt" / "camera_poses.csv").is_file()), None)
+    if world is None:
+        return truth, False
+    try:
+        poses = wh.query("SELECT stamp_ns, x, y, z FROM poses WHERE env_id = ?", [env_id])
+        move = map_from_world(WorldTruth(world), poses)
+    except ValueError:
+        return truth, False
+    centres = {o["name"]: o["centre"] for o in WorldTruth(world).objects}
+    out = []
+    for t in truth:
+        c = move[:3, :3] @ np.asarray(centres[t.name][:3], np.float64) + move[:3, 3]
+        out.append(TruthObject(t.name, float(c[0]), float(c[1])))
+    return out, True

@@ -197,8 +197,10 @@ def map_section(ctx: Context, ground_truth: Path | None) -> page.Section:
     where = dict(zip(layers.instance_ids.tolist(), layers.centroids.tolist(), strict=True))
     targets = {name: (float(where[i][0]), float(where[i][1]))
                for name, i in sorted(ctx.links.items()) if i in where}
-    truth = data.ground_truth_targets(ground_truth) if ground_truth is not None else []
-    extra = f"; black crosses: {len(truth)} ground-truth target centres" if truth else ""
+    truth, aligned = (data.targets_in_map_frame(ctx.wh, ctx.env_id, ground_truth)
+                      if ground_truth is not None else ([], False))
+    frame = "aligned to the map by the camera trajectory" if aligned else "in the world's frame"
+    extra = f"; black crosses: {len(truth)} ground-truth target centres, {frame}" if truth else ""
     return page.Section("map", title, page.image(
         figures.map_png(layers, targets, truth), "top-down map") + page.caption(
         f"Map {ctx.map_version}: {len(layers.instance_ids)} instance centroids, "
