@@ -328,14 +328,15 @@ def targets_in_map_frame(wh: Warehouse, env_id: str, path: Path) -> tuple[list[T
                   if (p / "gt" / "camera_poses.csv").is_file()), None)
     if world is None:
         return truth, False
+    gt = WorldTruth(world)
     try:
         poses = wh.query("SELECT stamp_ns, x, y, z FROM poses WHERE env_id = ?", [env_id])
-        move = map_from_world(WorldTruth(world), poses)
+        move = map_from_world(gt, poses)
     except ValueError:
         return truth, False
-    centres = {o["name"]: o["centre"] for o in WorldTruth(world).objects}
     out = []
-    for t in truth:
-        c = move[:3, :3] @ np.asarray(centres[t.name][:3], np.float64) + move[:3, 3]
-        out.append(TruthObject(t.name, float(c[0]), float(c[1])))
+    for o in gt.objects:
+        if o.get("is_target"):
+            c = move[:3, :3] @ np.asarray(o["centre"][:3], np.float64) + move[:3, 3]
+            out.append(TruthObject(o["name"], float(c[0]), float(c[1])))
     return out, True

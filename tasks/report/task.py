@@ -55,10 +55,9 @@ def report_task(warehouse: WarehouseRoot, env_id: str, run_ids: list[str] | None
     """Write the report. With ``inputs`` (the fingerprints of what it shows), a report already
     written from the same inputs by the same code is kept instead of being drawn again."""
     started = time.time_ns()
-    fp = None
-    if inputs is not None:
-        params = {"run_ids": run_ids, "out": out, "ground_truth": ground_truth}
-        fp = stage_fingerprint(REPORT, inputs, params, None)
+    params = {"run_ids": run_ids, "out": out, "ground_truth": ground_truth}
+    fp = stage_fingerprint(REPORT, inputs, params, None) if inputs is not None else None
+    if inputs is not None and fp is not None:
         latest = out or report_file(warehouse, env_id, LATEST)
         if last_run_fingerprint(warehouse, env_id, REPORT.name) == fp and file_exists(latest):
             outcome = StageOutcome(REPORT.name, fp, cached=True)
@@ -76,8 +75,7 @@ def report_task(warehouse: WarehouseRoot, env_id: str, run_ids: list[str] | None
     if inputs is not None and fp is not None:
         outcome = StageOutcome(REPORT.name, fp, cached=False, n_rows=len(report.metrics))
         outcome.wall_s = report.seconds
-        record_stage_run(warehouse, StageKey(env_id), outcome,
-                         {"run_ids": run_ids, "out": out, "ground_truth": ground_truth},
-                         inputs, None, started, partition={"env_id": env_id})
+        record_stage_run(warehouse, StageKey(env_id), outcome, params, inputs, None, started,
+                         partition={"env_id": env_id})
     return {"path": str(report.path), "cached": False, "map_version": report.map_version,
             "runs": [r.run_id for r in report.metrics], "seconds": round(report.seconds, 2)}
