@@ -15,7 +15,9 @@ from typing import Annotated, Any
 import typer
 
 from flows.prefect_env import configure_prefect
+from flows.prefect_server import start_early, wait_ready
 from tasks.torch_runtime import tune_malloc
+from tasks.warehouse.fingerprint import use_hash_memo
 from tasks.warehouse.location import WarehouseRoot, open_warehouse, state_dir
 
 app = typer.Typer(
@@ -29,6 +31,10 @@ bench_app = typer.Typer(help="Benchmarks that print JSON.", no_args_is_help=True
 photos_app = typer.Typer(help="Register user photos of objects to find.", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
 app.add_typer(photos_app, name="photos")
+
+
+#: File hashes of logs and photo folders already read, in the state folder (see HashMemo).
+HASH_MEMO = "file-hashes.json"
 
 
 class _State:
@@ -76,10 +82,12 @@ def _prefect(write: bool = True) -> WarehouseRoot:
     warehouse's state folder: the warehouse itself, or ``--state-dir`` for a URL."""
     local = state_dir(_State.warehouse)
     configure_prefect(local, _State.verbose)
+    use_hash_memo(local / HASH_MEMO)
     if write:
         from tasks.warehouse.lock import acquire_writer_lock
 
         acquire_writer_lock(local, wait=_State.wait)
+    start_early()
     return _State.warehouse
 
 
@@ -107,6 +115,7 @@ def world(
     _prefect(write=False)
     from flows.world import world_flow
 
+    wait_ready()
     summary = world_flow(
         out_dir=out,
         seed=seed,
@@ -162,6 +171,7 @@ def ingest(
         "world_frame": world_frame,
         "max_frames": max_frames,
     }
+    wait_ready()
     summary = ingest_flow(
         warehouse=root,
         logs=entries,
@@ -258,6 +268,7 @@ def run(
     from tasks.logs.manifest import resolve_logs
 
     sets = _parse_sets(set_)
+    wait_ready()
     summary = call_with_runner(
         run_flow,
         _runner_spec(runner, dask_address, dask_workers),
@@ -323,6 +334,7 @@ def nightly(
     from flows.nightly import nightly_flow
 
     methods = tuple(train_method or ["crossia"])
+    wait_ready()
     summary = nightly_flow(
         warehouse=root,
         logs_dir=logs,
@@ -354,6 +366,7 @@ def demo(
     root = _prefect()
     from flows.demo import demo_flow
 
+    wait_ready()
     result = demo_flow(warehouse=root, seed=seed, small=small, assets=assets)
     report = result["report"]["path"] if result["report"] else "none"
     typer.echo(f"world: {result['world']['world']}  report: {report}")
@@ -374,6 +387,7 @@ def locate(
     root = _prefect(write=False)
     from flows.learn import locate_flow
 
+    wait_ready()
     _print_json(
         locate_flow(
             warehouse=root,
@@ -396,6 +410,7 @@ def benchmark(
     root = _prefect()
     from flows.benchmark import benchmark_flow
 
+    wait_ready()
     result = benchmark_flow(warehouse=root, seed=seed, small=small, deblur_method=deblur)
     typer.echo(f"table: {result['markdown']}  report: {result['report']}")
     typer.echo(result["table"])
@@ -412,6 +427,7 @@ def photos_add(
     root = _prefect()
     from flows.learn import photos_flow
 
+    wait_ready()
     _print_json(photos_flow(warehouse=root, env_id=_env(env_id), folder=folder))
 
 
@@ -427,6 +443,7 @@ def import_crops(
     root = _prefect()
     from flows.learn import import_crops_flow
 
+    wait_ready()
     _print_json(import_crops_flow(warehouse=root, env_id=_env(env_id), folder=folder, force=force))
 
 
@@ -457,6 +474,7 @@ def train(
     overrides = {
         k: v for k, v in {"epochs": epochs, "input_size": input_size}.items() if v is not None
     }
+    wait_ready()
     _print_json(
         train_flow(
             warehouse=root,
@@ -481,6 +499,7 @@ def embed(
     root = _prefect()
     from flows.learn import embed_flow
 
+    wait_ready()
     _print_json(embed_flow(warehouse=root, env_id=_env(env_id), model_version=model, deblur=deblur))
 
 
@@ -494,6 +513,7 @@ def evaluate(
     root = _prefect()
     from flows.learn import evaluate_flow
 
+    wait_ready()
     _print_json(
         evaluate_flow(
             warehouse=root, env_id=_env(env_id), deblur=deblur, sift_keypoints=sift_keypoints

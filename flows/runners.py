@@ -20,6 +20,8 @@ from prefect.task_runners import TaskRunner, ThreadPoolTaskRunner
 from prefect_dask.task_runners import DaskTaskRunner
 from pydantic import BaseModel, ConfigDict, Field
 
+from flows.prefect_server import own_server_url
+
 LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
 R = TypeVar("R")
 
@@ -70,8 +72,10 @@ def worker_prefect_api(spec: RunnerSpec) -> Iterator[None]:
     flow's own temporary server is started first and its URL travels with the task context.
     Remote workers cannot reach it: they need PREFECT_API_URL of a shared Prefect server.
     """
-    if spec.kind != "dask" or PREFECT_API_URL.value():
-        yield
+    configured = PREFECT_API_URL.value()
+    own = bool(configured) and configured == own_server_url()
+    if spec.kind != "dask" or (configured and not own):
+        yield  # the user's shared server: every worker reports to it
         return
     if not spec.cluster_is_local:
         get_logger(__name__).warning(
@@ -79,7 +83,11 @@ def worker_prefect_api(spec: RunnerSpec) -> Iterator[None]:
             " own temporary Prefect server; set PREFECT_API_URL to a shared Prefect server",
             spec.address,
         )
-        yield
+        with temporary_settings(restore_defaults={PREFECT_API_URL}):
+            yield  # this machine's 127.0.0.1 server is not theirs to reach
+        return
+    if own:
+        yield  # the command's early server: local workers reach it
         return
     from prefect.server.api.server import SubprocessASGIServer
 

@@ -17,6 +17,7 @@ from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.store import read_table, table_files
 
 MAP_STAGES = ("map", "import_crops")
+_PHOTO_BYTES = ("image_jpeg", "original")
 
 
 class DataError(ValueError):
@@ -44,13 +45,32 @@ def linked_photos_fingerprint(root: WarehouseRoot, env_id: str, map_version: str
 
 
 def current_map_version(root: WarehouseRoot, env_id: str, deblur: str = "none") -> str:
-    """The newest map (built or imported) of the environment under this deblur option."""
-    runs = read_table(root, "stage_runs", filters=[("env_id", "=", env_id)])
+    """The newest map (built or imported) of the environment under this deblur option.  Each
+    stage of a nightly run asks; the answer is kept while stage_runs' files are unchanged."""
+    state = _files_state(root, ("stage_runs",))
+    key = (str(root), env_id, deblur, state)
+    if state is not None and key in _MAP_VERSIONS:
+        return _MAP_VERSIONS[key]
+    version = _newest_map_version(root, env_id, deblur)
+    if state is not None:
+        _MAP_VERSIONS.clear()
+        _MAP_VERSIONS[key] = version
+    return version
+
+
+_MAP_VERSIONS: dict[tuple[object, ...], str] = {}
+
+
+def _newest_map_version(root: WarehouseRoot, env_id: str, deblur: str) -> str:
+    runs = read_table(
+        root,
+        "stage_runs",
+        filters=[("env_id", "=", env_id), ("stage", "in", list(MAP_STAGES))],
+        columns=["status", "params_json", "partition_json", "finished_ns"],
+    )
     best: tuple[int, str] | None = None
-    for r in runs.select(
-        ["stage", "status", "params_json", "partition_json", "finished_ns"]
-    ).to_pylist():
-        if r["stage"] not in MAP_STAGES or r["status"] == "failed":
+    for r in runs.to_pylist():
+        if r["status"] == "failed":
             continue
         if json.loads(r["params_json"]).get("deblur", "none") != deblur:
             continue
@@ -67,11 +87,12 @@ def current_map_version(root: WarehouseRoot, env_id: str, deblur: str = "none") 
 
 @dataclass(frozen=True)
 class EnvData:
+    root: WarehouseRoot
     env_id: str
     map_version: str
     deblur: str
     crops: pa.Table  # crop_id, instance_id, jpeg, fingerprint, ...
-    photos: pa.Table  # photos of linked objects only (upright JPEG, without the originals)
+    photos: pa.Table  # photos of linked objects only, without image bytes (see photo_jpegs)
     links: dict[str, int]  # object name -> instance id
     link_source: str
 
@@ -99,6 +120,30 @@ class EnvData:
             if count[name] <= shots:
                 keep.append(i)
         return t.take(pa.array(keep, pa.int64()))
+
+    def photo_jpegs(self, photo_ids: list[str]) -> list[bytes]:
+        """The upright JPEGs of some photos, in the order asked.  ``photos`` holds no image
+        bytes (hundreds of MB for a home's phone photos): only the stages that compute read
+        them."""
+        if not photo_ids:
+            return []
+        wanted = pc.is_in(self.photos["photo_id"], pa.array(photo_ids, pa.string()))
+        names = sorted(set(self.photos.filter(wanted)["object_name"].to_pylist()))
+        t = read_table(
+            self.root,
+            "photos",
+            filters=[
+                ("env_id", "=", self.env_id),
+                ("object_name", "in", names),  # prunes the other objects' partitions
+                ("photo_id", "in", sorted(set(photo_ids))),
+            ],
+            columns=["photo_id", "image_jpeg"],
+        )
+        found = dict(zip(t["photo_id"].to_pylist(), t["image_jpeg"].to_pylist(), strict=True))
+        missing = [i for i in photo_ids if i not in found]
+        if missing:
+            raise DataError(f"photos {missing[:3]} of {self.env_id!r} are no longer stored")
+        return [found[i] for i in photo_ids]
 
 
 _RECENT: dict[tuple[object, ...], EnvData] = {}
@@ -151,9 +196,10 @@ def _read_env_data(root: WarehouseRoot, env_id: str, deblur: str, version: str) 
         root,
         "photos",
         filters=[("env_id", "=", env_id), ("object_name", "in", sorted(links))],
-        columns=[c for c in get_spec("photos").schema.names if c != "original"],
+        columns=[c for c in get_spec("photos").schema.names if c not in _PHOTO_BYTES],
     )
     return EnvData(
+        root,
         env_id,
         version,
         deblur,

@@ -184,8 +184,8 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> Built:
     shutil.copytree(base / "plain", base / "embedded")
     ctx = LocateContext(base / "embedded", ENV, PRETRAINED, "none")
     crops, photos = ctx.data.crops, ctx.data.photos
-    vecs = np.concatenate([ctx.crop_vectors, ctx.vectors(
-        photos["photo_id"].to_pylist(), photos["image_jpeg"].to_pylist())])
+    ids = photos["photo_id"].to_pylist()
+    vecs = np.concatenate([ctx.crop_vectors, ctx.vectors(ids, lambda: ctx.data.photo_jpegs(ids))])
     write_embeddings(base / "embedded", ["crop"] * crops.num_rows + ["photo"] * photos.num_rows,
                      crops["crop_id"].to_pylist() + photos["photo_id"].to_pylist(), vecs)
     return Built(base / "plain", base / "embedded", crop_jpegs)

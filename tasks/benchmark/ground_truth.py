@@ -64,20 +64,101 @@ class WorldTruth:
                 for r in csv.DictReader(fh)
             }
 
+    @cached_property
+    def camera_poses(self) -> dict[int, NDArray[np.float64]]:
+        """frame -> world_T_camera (optical frame: z forward, x right, y down)."""
+        keys = [f"m{r}{c}" for r in range(4) for c in range(4)]
+        with (self.root / "gt" / "camera_poses.csv").open(newline="") as fh:
+            return {
+                int(r["frame"]): np.array([float(r[k]) for k in keys]).reshape(4, 4)
+                for r in csv.DictReader(fh)
+            }
+
+    def points(self, object_id: int) -> NDArray[np.float64]:
+        o = next(o for o in self.objects if int(o["id"]) == object_id)
+        return read_ply_points(self.root / o["points"]).astype(np.float64)
+
     def voxels(
-        self, voxel_size: float, map_t_world: NDArray[np.float64] | None = None
+        self,
+        voxel_size: float,
+        map_t_world: NDArray[np.float64] | None = None,
+        observed: dict[int, NDArray[np.bool_]] | None = None,
     ) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
         """Voxel indices of every object's surface samples (in the map's frame when a transform
-        is given), with the object id of each."""
+        is given), with the object id of each; with ``observed`` (object id -> which samples a
+        frame saw) only those samples, and objects with none are left out."""
         ijk, ids = [], []
         for o in self.objects:
-            pts = read_ply_points(self.root / o["points"]).astype(np.float64)
+            pts = self.points(int(o["id"]))
+            if observed is not None:
+                pts = pts[observed.get(int(o["id"]), np.zeros(len(pts), bool))]
+                if len(pts) == 0:
+                    continue
             if map_t_world is not None:
                 pts = pts @ map_t_world[:3, :3].T + map_t_world[:3, 3]
             keys = np.unique(np.floor(pts / voxel_size).astype(np.int32), axis=0)
             ijk.append(keys)
             ids.append(np.full(len(keys), int(o["id"]), np.int32))
         return np.concatenate(ijk), np.concatenate(ids)
+
+
+#: A surface sample counts as seen when the measured depth at its pixel is this close to it.
+SEEN_DEPTH_TOLERANCE_M = 0.03
+
+
+def observed_samples(
+    truth: WorldTruth,
+    depth_of_frame: dict[int, NDArray[np.float32]],
+    intrinsics: tuple[float, float, float, float],
+    voxel_size: float,
+) -> dict[int, NDArray[np.bool_]]:
+    """Which surface samples of each object some frame saw: projected inside the object's
+    ground-truth mask, with a depth reading within SEEN_DEPTH_TOLERANCE_M of the sample (so
+    its back, its underside and anything occluded do not count).  A map can only hold what was
+    seen; scoring it against whole surfaces caps IoU near the seen share of an object.
+
+    Samples are tested by ``voxel_size`` cell (the cell's mean point), so every sample of a cell
+    is seen or unseen together, as the map's voxels are."""
+    fx, fy, cx, cy = intrinsics
+    cells: dict[int, tuple[NDArray[np.int64], NDArray[np.float64]]] = {}
+    seen: dict[int, NDArray[np.bool_]] = {}
+    for o in truth.objects:
+        oid = int(o["id"])
+        pts = truth.points(oid)
+        keys = np.floor(pts / voxel_size).astype(np.int64)
+        _, inverse = np.unique(keys, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        n = int(inverse.max()) + 1 if len(inverse) else 0
+        centre = np.zeros((n, 3))
+        np.add.at(centre, inverse, pts)
+        centre /= np.maximum(np.bincount(inverse, minlength=n), 1)[:, None]
+        cells[oid] = (inverse, centre)
+        seen[oid] = np.zeros(n, bool)
+    for frame, depth in depth_of_frame.items():
+        pose = truth.camera_poses.get(frame)
+        if pose is None:
+            continue
+        mask = truth.mask(frame)
+        h, w = mask.shape
+        camera_t_world = np.linalg.inv(pose)
+        for oid in np.unique(mask[mask >= 0]).tolist():
+            if oid not in cells:
+                continue
+            centre = cells[oid][1]
+            p = centre @ camera_t_world[:3, :3].T + camera_t_world[:3, 3]
+            z = p[:, 2]
+            front = z > 1e-3
+            u = np.full(len(p), -1, np.int64)
+            v = np.full(len(p), -1, np.int64)
+            u[front] = np.round(fx * p[front, 0] / z[front] + cx).astype(np.int64)
+            v[front] = np.round(fy * p[front, 1] / z[front] + cy).astype(np.int64)
+            inside = front & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+            idx = np.flatnonzero(inside)
+            on_mask = mask[v[idx], u[idx]] == oid
+            measured = depth[v[idx], u[idx]]
+            close = np.abs(measured - z[idx]) < SEEN_DEPTH_TOLERANCE_M
+            seen[oid][idx[on_mask & close & (measured > 0)]] = True
+    return {oid: seen[oid][inverse] for oid, (inverse, _) in cells.items()}
 
 
 def instance_voxels(voxels: pa.Table) -> tuple[NDArray[np.int32], NDArray[np.int32], float]:
@@ -101,16 +182,22 @@ def map_from_world(truth: WorldTruth, poses: pa.Table) -> NDArray[np.float64]:
     return umeyama_se3(gt, est[keep])
 
 
-def match_map(truth: WorldTruth, voxels: pa.Table, poses: pa.Table | None = None) -> dict[str, Any]:
-    """Instance precision/recall/IoU against objects above 5 cm, and instance -> object id."""
+def match_map(
+    truth: WorldTruth,
+    voxels: pa.Table,
+    poses: pa.Table | None = None,
+    observed: dict[int, NDArray[np.bool_]] | None = None,
+) -> dict[str, Any]:
+    """Instance precision/recall/IoU against objects above 5 cm (their seen surface when
+    ``observed`` is given: see observed_samples), and instance -> object id."""
     ijk, ids, size = instance_voxels(voxels)
     align = map_from_world(truth, poses) if poses is not None else None
-    gt_ijk, gt_ids = truth.voxels(size, align)
+    gt_ijk, gt_ids = truth.voxels(size, align, observed)
     result = match_instances(ijk, ids, gt_ijk, gt_ids, size, min_extent_m=OBJECT_MIN_EXTENT_M)
     everything = match_instances(ijk, ids, gt_ijk, gt_ids, size)
     result["object_of_instance"] = {int(m): int(g) for m, g, _ in everything["matches"]}
     result["n_instances"] = len(np.unique(ids))
-    result["n_objects"] = len(truth.objects)
+    result["n_objects"] = len(np.unique(gt_ids))
     return result
 
 

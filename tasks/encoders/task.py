@@ -28,13 +28,13 @@ def embed_task(
     progress: bool,
 ) -> dict[str, Any]:
     data = load_env_data(warehouse, env_id, deblur)
-    encoder, size, weights_fp = encoder_for(warehouse, env_id, model_version)
+    encoder = encoder_for(warehouse, env_id, model_version)
     values = {"env_id": env_id, "model_version": model_version, "map_version": data.map_version}
 
     def compute(fp: str) -> tuple[dict[str, pa.Table], dict[str, Any]]:
         crops = [decode_rgb(b) for b in data.crops["jpeg"].to_pylist()]
-        photos = [decode_rgb(b) for b in data.photos["image_jpeg"].to_pylist()]
-        vecs = embed_images(encoder, crops + photos, size=size, progress=progress)
+        photos = [decode_rgb(b) for b in data.photo_jpegs(data.photos["photo_id"].to_pylist())]
+        vecs = embed_images(encoder.load(), crops + photos, size=encoder.size, progress=progress)
         ids = data.crops["crop_id"].to_pylist() + data.photos["photo_id"].to_pylist()
         n = len(ids)
         flat = pa.array(np.ascontiguousarray(vecs).reshape(-1), pa.float32())
@@ -62,8 +62,8 @@ def embed_task(
         warehouse,
         EMBED,
         StageKey(env_id),
-        inputs={**data.fingerprints(), "weights": weights_fp},
-        params={"size": size, "deblur": deblur},
+        inputs={**data.fingerprints(), "weights": encoder.weights_fp},
+        params={"size": encoder.size, "deblur": deblur},
         seed=None,
         compute=compute,
         force=force,

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,19 +22,28 @@ PRETRAINED = "pretrained"
 PRETRAINED_SIZE = 224
 
 
-def encoder_for(
-    warehouse: WarehouseRoot, env_id: str, model_version: str
-) -> tuple[Encoder, int, str]:
-    """(encoder, eval input size, fingerprint of its weights)."""
+@dataclass(frozen=True)
+class EncoderRef:
+    """A model version's encoder, loaded only when asked for: cache checks need its size and
+    weights fingerprint, not its weights."""
+
+    model_version: str
+    size: int  # eval input side, px
+    weights_fp: str
+    load: Callable[[], Encoder]
+
+
+def encoder_for(warehouse: WarehouseRoot, env_id: str, model_version: str) -> EncoderRef:
     if model_version == PRETRAINED:
         path = lite0_weights_path()
-        return build_encoder("efficientnet_lite0"), PRETRAINED_SIZE, fingerprint_file(path)
+        return EncoderRef(model_version, PRETRAINED_SIZE, fingerprint_file(path),
+                          lambda: build_encoder("efficientnet_lite0"))
     row = find_model(warehouse, env_id, model_version)
     if row is None:
         raise FileNotFoundError(f"no model {model_version!r} in environment {env_id!r}")
     size = round(int(_hyper(row, "input_size", 128)) / EVAL_RESIZE_RATIO)
     weights = warehouse_file(warehouse, row["weights_path"])
-    return load_trained_encoder(weights), size, model_version
+    return EncoderRef(model_version, size, model_version, lambda: load_trained_encoder(weights))
 
 
 def _hyper(row: dict[str, Any], key: str, default: Any) -> Any:

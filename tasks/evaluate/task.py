@@ -43,7 +43,7 @@ def similarity(
 ) -> np.ndarray:
     if method == "sift":
         crops = [decode_rgb(b) for b in data.crops["jpeg"].to_pylist()]
-        photos = [decode_rgb(b) for b in queries["image_jpeg"].to_pylist()]
+        photos = [decode_rgb(b) for b in data.photo_jpegs(queries["photo_id"].to_pylist())]
         return sift_scores(photos, crops, max_keypoints=sift_keypoints)
     emb = read_embeddings(warehouse, data.env_id, model_version or PRETRAINED, data.map_version)
     q = np.stack([emb[i] for i in queries["photo_id"].to_pylist()])

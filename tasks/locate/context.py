@@ -9,12 +9,14 @@ would store them.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tasks.datasets import EnvData, load_env_data
+from tasks.encoders.base import Encoder
 from tasks.encoders.embed import embed_images
 from tasks.encoders.preprocess import Image
 from tasks.encoders.versions import PRETRAINED, encoder_for, read_embeddings
@@ -53,9 +55,14 @@ class LocateContext:
         self.data: EnvData = load_env_data(warehouse, env_id, deblur)
         self.model_version = resolve_model_version(warehouse, env_id, self.data.map_version,
                                                    model_version)
-        self.encoder, self.size, self.weights_fp = encoder_for(warehouse, env_id,
-                                                               self.model_version)
+        self._encoder = encoder_for(warehouse, env_id, self.model_version)
+        self.size = self._encoder.size
+        self.weights_fp = self._encoder.weights_fp
         self.embeddings_source = "stored"
+
+    @cached_property
+    def encoder(self) -> Encoder:
+        return self._encoder.load()
 
     @property
     def env_id(self) -> str:
@@ -72,8 +79,9 @@ class LocateContext:
     def embed(self, images: list[Image]) -> F32:
         return embed_images(self.encoder, images, size=self.size)
 
-    def vectors(self, ids: list[str], jpegs: list[bytes]) -> F32:
-        """Unit vectors of crops or photos: the stored ones, or all computed from the JPEGs."""
+    def vectors(self, ids: list[str], jpegs: Callable[[], list[bytes]]) -> F32:
+        """Unit vectors of crops or photos: the stored ones, or all computed from the JPEGs
+        (fetched only then)."""
         if ids and all(i in self._stored for i in ids):
             return np.stack([self._stored[i] for i in ids]).astype(np.float32)
         if self.embeddings_source == "stored":
@@ -81,12 +89,12 @@ class LocateContext:
                         "`bridgenav embed --model %s` stores them", self.model_version,
                         self.data.map_version, self.model_version)
         self.embeddings_source = "computed"
-        return self.embed([decode_rgb(b) for b in jpegs])
+        return self.embed([decode_rgb(b) for b in jpegs()])
 
     @cached_property
     def crop_vectors(self) -> F32:
         crops = self.data.crops
-        return self.vectors(crops["crop_id"].to_pylist(), crops["jpeg"].to_pylist())
+        return self.vectors(crops["crop_id"].to_pylist(), crops["jpeg"].to_pylist)
 
     @cached_property
     def crop_instances(self) -> I32:

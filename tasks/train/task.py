@@ -24,7 +24,11 @@ def train_data(data: EnvData, shots: int | None, with_photos: bool) -> TrainData
     crops = [decode_rgb(b) for b in data.crops["jpeg"].to_pylist()]
     crop_ids = np.asarray(data.crops["instance_id"].to_numpy(), dtype=np.int64)
     photos_t = data.photo_split("train", shots)
-    photos = [decode_rgb(b) for b in photos_t["image_jpeg"].to_pylist()] if with_photos else []
+    photos = (
+        [decode_rgb(b) for b in data.photo_jpegs(photos_t["photo_id"].to_pylist())]
+        if with_photos
+        else []
+    )
     photo_ids: list[InstanceId] = (
         [data.links[n] for n in photos_t["object_name"].to_pylist()] if with_photos else []
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from collections.abc import Iterable, Mapping
 from functools import lru_cache
 from pathlib import Path
@@ -37,13 +38,75 @@ def fingerprint_bytes(data: bytes | memoryview) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def fingerprint_file(path: Path, chunk: int = 1 << 22) -> str:
-    """sha256 of a file's bytes (paths and mtimes are deliberately not part of it)."""
+class HashMemo:
+    """sha256 of files already hashed, keyed on what the kernel says about them (size, inode,
+    mtime and ctime in ns: any write changes ctime, which no user can set back), kept in a
+    JSON file of this machine's state folder.  A re-run then re-reads no unchanged log."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.dirty = False
+        try:
+            self.entries: dict[str, list[Any]] = json.loads(path.read_text())
+        except (OSError, ValueError):
+            self.entries = {}
+
+    @staticmethod
+    def _stamp(path: Path) -> list[int]:
+        st = path.stat()
+        return [st.st_size, st.st_ino, st.st_mtime_ns, st.st_ctime_ns]
+
+    def get(self, path: Path) -> str | None:
+        entry = self.entries.get(str(path.resolve()))
+        return str(entry[1]) if entry and entry[0] == self._stamp(path) else None
+
+    def put(self, path: Path, digest: str) -> None:
+        self.entries[str(path.resolve())] = [self._stamp(path), digest]
+        self.dirty = True
+
+    def save(self) -> None:
+        if not self.dirty:
+            return
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(self.entries))
+        os.replace(tmp, self.path)
+        self.dirty = False
+
+
+_MEMO: HashMemo | None = None
+
+
+def use_hash_memo(path: Path | None) -> None:
+    """Remember file hashes in ``path`` (None: hash every time)."""
+    global _MEMO
+    _MEMO = HashMemo(path) if path is not None else None
+
+
+def _sha256_file(path: Path, chunk: int = 1 << 22) -> str:
     h = hashlib.sha256()
     with path.open("rb") as fh:
         while block := fh.read(chunk):
             h.update(block)
     return h.hexdigest()
+
+
+def _remembered_sha256(path: Path) -> str:
+    memo = _MEMO
+    if memo is None:
+        return _sha256_file(path)
+    digest = memo.get(path)
+    if digest is None:
+        digest = _sha256_file(path)
+        memo.put(path, digest)
+    return digest
+
+
+def fingerprint_file(path: Path) -> str:
+    """sha256 of a file's bytes (paths and mtimes are deliberately not part of it)."""
+    digest = _remembered_sha256(path)
+    if _MEMO is not None:
+        _MEMO.save()
+    return digest
 
 
 def fingerprint_paths(paths: Iterable[Path]) -> str:
@@ -53,7 +116,9 @@ def fingerprint_paths(paths: Iterable[Path]) -> str:
         files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]
         for f in files:
             rel = f.relative_to(root).as_posix() if root.is_dir() else f.name
-            items.append((rel, fingerprint_file(f)))
+            items.append((rel, _remembered_sha256(f)))
+    if _MEMO is not None:
+        _MEMO.save()
     return fingerprint_json(items)
 
 
@@ -70,7 +135,7 @@ def source_fingerprint(*modules: str) -> str:
         files = sorted(root.rglob("*.py")) if root.is_dir() else [root.with_suffix(".py")]
         for f in files:
             if f.is_file():
-                items.append((f.relative_to(base).as_posix(), fingerprint_file(f)))
+                items.append((f.relative_to(base).as_posix(), _sha256_file(f)))
     return fingerprint_json(items)[:16]
 
 

@@ -1,0 +1,74 @@
+"""The early Prefect server: started before the imports, used by the flows, stopped at exit."""
+
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+from flows.prefect_server import start_early
+
+REPO = Path(__file__).resolve().parents[1]
+
+PROBE = textwrap.dedent(
+    """
+    import json, os, sys
+    from pathlib import Path
+    from flows.prefect_env import configure_prefect
+    from flows.prefect_server import start_early, wait_ready
+
+    configure_prefect(Path(sys.argv[1]))
+    server = start_early()
+    assert server is not None
+    from prefect import flow  # imported while the server boots
+
+    @flow(name="early-server-probe")
+    def probe() -> int:
+        return 7
+
+    wait_ready()
+    print(json.dumps({"result": probe(), "api": os.environ["PREFECT_API_URL"],
+                      "pid": server.process.pid}))
+    """
+)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_a_command_flow_runs_on_the_early_server_and_the_server_stops(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
+    env.pop("BRIDGENAV_OWN_PREFECT_API", None)
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE, str(tmp_path)],
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=180, check=False,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    info = json.loads(out.stdout.strip().splitlines()[-1])
+    assert info["result"] == 7 and info["api"].startswith("http://127.0.0.1:")
+    deadline = time.monotonic() + 10
+    while _alive(info["pid"]) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(info["pid"]), "the server outlived its command"
+    with sqlite3.connect(tmp_path / ".prefect" / "prefect.db") as db:
+        runs = db.execute(
+            "SELECT flow_run.state_type FROM flow_run JOIN flow ON flow.id = flow_run.flow_id "
+            "WHERE flow.name = 'early-server-probe'"
+        ).fetchall()
+    assert runs == [("COMPLETED",)]  # recorded in the warehouse's own Prefect database
+
+
+def test_nothing_is_started_once_prefect_is_imported() -> None:
+    import prefect  # noqa: F401  (this test session's settings are fixed)
+
+    assert start_early() is None
