@@ -13,7 +13,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tasks.benchmark.ground_truth import WorldTruth, crop_label_accuracy, match_map
+from tasks.benchmark.ground_truth import (
+    WorldTruth,
+    crop_label_accuracy,
+    depth_by_gt_frame,
+    match_map,
+    observed_samples,
+    voxel_size,
+)
 from tasks.crops.task import crops_task
 from tasks.deblur.task import deblur_task, train_deblur_task
 from tasks.ingest.task import ingest_task
@@ -135,7 +142,10 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
         voxels = read_partition(wh, "voxels", built)
         crops = read_partition(wh, "crops", {**built, "log_id": "world"})
         poses = read_partition(wh, "poses", {"env_id": "world", "log_id": "world"})
-        matched = match_map(truth, voxels, poses)
+        frames = read_partition(wh, "frames", {"env_id": "world", "log_id": "world"})
+        seen = observed_samples(truth, *depth_by_gt_frame(truth, frames), voxel_size(voxels))
+        whole = match_map(truth, voxels, poses)
+        matched = match_map(truth, voxels, poses, seen)
         labels = crop_label_accuracy(truth, crops, matched["object_of_instance"])
     instance_of = {g: m for m, g in matched["object_of_instance"].items()}
     by_name = {o["name"]: int(o["id"]) for o in truth.objects}
@@ -159,7 +169,14 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
         | {
             "n_map_instances": matched["n_instances"],
             "n_gt_objects": matched["n_objects"],
-            "rule": "objects above 5 cm, one-to-one voxel IoU matching",
+            "rule": "objects above 5 cm that a frame saw, one-to-one voxel IoU matching against "
+            "the part of their surface the frames saw (inside the object's mask, within 3 cm "
+            "of the measured depth)",
+        },
+        "instances_whole_surface": {k: whole[k] for k in ("precision", "recall", "mean_iou")}
+        | {
+            "n_gt_objects": whole["n_objects"],
+            "rule": "every object above 5 cm, against its whole surface (seen or not)",
         },
         "crops": {
             "n_crops": crops.num_rows,

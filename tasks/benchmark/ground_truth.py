@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from tasks.frame_codec import decode_depth_m
 from tasks.mapping.evaluate import match_instances
 from tasks.transforms import umeyama_se3
 
@@ -159,6 +160,29 @@ def observed_samples(
             close = np.abs(measured - z[idx]) < SEEN_DEPTH_TOLERANCE_M
             seen[oid][idx[on_mask & close & (measured > 0)]] = True
     return {oid: seen[oid][inverse] for oid, (inverse, _) in cells.items()}
+
+
+def depth_by_gt_frame(
+    truth: WorldTruth, frames: pa.Table
+) -> tuple[dict[int, NDArray[np.float32]], tuple[float, float, float, float]]:
+    """The log's depth images keyed by the world's frame numbers, and the intrinsics."""
+    cols = frames.select(
+        ["stamp_ns", "width", "height", "fx", "fy", "cx", "cy", "depth_png"]
+    ).to_pydict()
+    depth: dict[int, NDArray[np.float32]] = {}
+    for i, stamp in enumerate(cols["stamp_ns"]):
+        frame = truth.frame_of_stamp.get(int(stamp))
+        if frame is not None:
+            shape = (cols["height"][i], cols["width"][i])
+            depth[frame] = decode_depth_m(cols["depth_png"][i], shape)
+    if not cols["stamp_ns"]:
+        raise ValueError("the log has no frames")
+    k = (cols["fx"][0], cols["fy"][0], cols["cx"][0], cols["cy"][0])
+    return depth, (float(k[0]), float(k[1]), float(k[2]), float(k[3]))
+
+
+def voxel_size(voxels: pa.Table) -> float:
+    return instance_voxels(voxels)[2]
 
 
 def instance_voxels(voxels: pa.Table) -> tuple[NDArray[np.int32], NDArray[np.int32], float]:

@@ -1,0 +1,72 @@
+"""Scoring a map against the seen surface of objects: what a frame saw counts, the far side and
+occluded parts do not."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from tasks.benchmark.ground_truth import MASK_OFFSET, WorldTruth, observed_samples
+
+W, H, F = 64, 48, 60.0
+K = (F, F, W / 2, H / 2)
+
+
+def _ply(path: Path, pts: np.ndarray) -> None:
+    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(pts)}\n"
+              "property float x\nproperty float y\nproperty float z\nend_header\n")
+    path.write_bytes(header.encode() + pts.astype("<f4").tobytes())
+
+
+def _square(z: float, half: float = 0.1, n: int = 21) -> np.ndarray:
+    g = np.linspace(-half, half, n)
+    x, y = np.meshgrid(g, g)
+    return np.stack([x.ravel(), y.ravel(), np.full(x.size, z)], axis=1)
+
+
+def _world(root: Path) -> None:
+    """A thin box (front face at 1.0 m, back face at 1.06 m) in front of a camera at the
+    origin looking along +z, and a second object hidden behind it."""
+    gt = root / "gt"
+    (gt / "points").mkdir(parents=True)
+    (gt / "masks").mkdir()
+    _ply(gt / "points" / "box.ply", np.concatenate([_square(1.0), _square(1.06)]))
+    _ply(gt / "points" / "hidden.ply", _square(1.5, half=0.05))
+    objects = [{"id": 0, "name": "box", "points": "gt/points/box.ply", "is_target": True},
+               {"id": 1, "name": "hidden", "points": "gt/points/hidden.ply", "is_target": False}]
+    (gt / "objects.json").write_text(json.dumps(objects))
+    keys = [f"m{r}{c}" for r in range(4) for c in range(4)]
+    with (gt / "camera_poses.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["frame", "stamp_ns", *keys])
+        w.writerow([0, 1000, *np.eye(4).ravel().tolist()])
+    mask = np.zeros((H, W), np.uint16)
+    half_px = int(F * 0.1 / 1.0)
+    mask[H // 2 - half_px : H // 2 + half_px + 1, W // 2 - half_px : W // 2 + half_px + 1] = (
+        0 + MASK_OFFSET
+    )
+    cv2.imwrite(str(gt / "masks" / "000000.png"), mask)
+
+
+def test_front_face_is_seen_back_face_and_occluded_object_are_not(tmp_path: Path) -> None:
+    _world(tmp_path)
+    truth = WorldTruth(tmp_path)
+    depth = np.zeros((H, W), np.float32)
+    depth[truth.mask(0) == 0] = 1.0  # the sensor measures the front face
+    seen = observed_samples(truth, {0: depth}, K, voxel_size=0.02)
+    box = truth.points(0)
+    front = box[:, 2] < 1.03
+    assert seen[0][front].mean() > 0.8
+    assert not seen[0][~front].any()  # same pixels, 6 cm behind the measured depth
+    assert not seen[1].any()  # its pixels show the box
+
+
+def test_without_depth_readings_nothing_counts_as_seen(tmp_path: Path) -> None:
+    _world(tmp_path)
+    truth = WorldTruth(tmp_path)
+    seen = observed_samples(truth, {0: np.zeros((H, W), np.float32)}, K, voxel_size=0.02)
+    assert not seen[0].any() and not seen[1].any()
