@@ -23,6 +23,9 @@ class TableSpec:
     schema: pa.Schema
     partition_by: tuple[str, ...]
     doc: str
+    append_only: bool = False
+    """Rows are only ever added, each one unique: readers and views take distinct rows, so
+    merging a partition's files (see tasks/warehouse/compaction.py) never shows a row twice."""
 
     @property
     def arrow_schema(self) -> pa.Schema:
@@ -427,6 +430,7 @@ _SPECS = [
         ),
         ("env_id", "stage"),
         "Audit log: every stage execution, cached or computed, with its inputs and wall time.",
+        append_only=True,
     ),
 ]
 

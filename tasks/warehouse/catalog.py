@@ -59,8 +59,9 @@ def view_sql(root: WarehouseRoot, spec: TableSpec) -> str:
             f"CAST({f.name} AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema
         )
         quoted = glob.replace("'", "''")
+        distinct = "DISTINCT " if spec.append_only else ""
         return (
-            f"CREATE OR REPLACE VIEW {spec.name} AS SELECT {casts} FROM "
+            f"CREATE OR REPLACE VIEW {spec.name} AS SELECT {distinct}{casts} FROM "
             f"read_parquet('{quoted}', hive_partitioning = false, union_by_name = true)"
         )
     cols = ", ".join(f"CAST(NULL AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema)

@@ -7,7 +7,9 @@ exactly what an out-of-memory kill or a power cut does.  Names in use:
 
 - ``stage:<stage>:computed``: a stage has computed its tables and written none of them;
 - ``write:<table>:temp``: a partition's temporary file is complete, not yet renamed into place;
-- ``write:<table>:renamed``: the new file is in place, the partition's old files not yet removed.
+- ``write:<table>:renamed``: the new file is in place, the partition's old files not yet removed;
+- ``merge:<table>:written``: an append-only partition's merged file is in place, the files it
+  merged not yet removed.
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ from typing import Any
 
 import pyarrow as pa
 
+from tasks.warehouse.compaction import merge_partition
 from tasks.warehouse.failpoints import failpoint
 from tasks.warehouse.fingerprint import code_version, fingerprint_json, source_fingerprint
 from tasks.warehouse.location import WarehouseRoot
@@ -110,7 +111,10 @@ def record_stage_run(
         "detail_json": [json.dumps(outcome.detail, sort_keys=True, default=str)],
         "fingerprint": [outcome.fingerprint],
     }
-    write_partition(root, "stage_runs", pa.table(row), outcome.fingerprint, replace=False)
+    values = {"env_id": key.env_id, "stage": outcome.stage}
+    write_partition(root, "stage_runs", pa.table(row), outcome.fingerprint, replace=False,
+                    values=values)
+    merge_partition(root, "stage_runs", values)
 
 
 def run_stage(

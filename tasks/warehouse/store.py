@@ -194,9 +194,19 @@ def read_partition(root: WarehouseRoot, table_name: str, values: Mapping[str, ob
     files, fs = _partition_files(root, table_name, values)
     if not files:
         return spec.arrow_schema.empty_table()
-    return pa.concat_tables(
+    rows = pa.concat_tables(
         [pq.read_table(f, schema=spec.arrow_schema, filesystem=fs) for f in files]
     )
+    return distinct_rows(rows) if spec.append_only else rows
+
+
+def distinct_rows(table: pa.Table) -> pa.Table:
+    """Each distinct row once, in first-seen order (an append-only table's rows are unique, so
+    only a merge killed before removing its inputs leaves copies)."""
+    if table.num_rows < 2:
+        return table
+    uniq = table.group_by(table.column_names, use_threads=False).aggregate([])
+    return uniq.select(table.column_names).cast(table.schema)
 
 
 def _may_match(path: str, partition_by: tuple[str, ...], filters: Any) -> bool:
@@ -228,8 +238,13 @@ def read_table(
         empty = schema.empty_table()
         return empty.select(columns) if columns else empty
     fs = _arrow_fs(root) if isinstance(root, RemoteWarehouse) else None
-    parts = [
-        pq.read_table(f, schema=schema, filters=filters, columns=columns, filesystem=fs)
+    # An append-only table's rows are made distinct whole, then the columns asked for taken.
+    read_columns = None if spec.append_only else columns
+    rows = pa.concat_tables([
+        pq.read_table(f, schema=schema, filters=filters, columns=read_columns, filesystem=fs)
         for f in files
-    ]
-    return pa.concat_tables(parts)
+    ])
+    if not spec.append_only:
+        return rows
+    rows = distinct_rows(rows)
+    return rows.select(columns) if columns else rows
