@@ -11,7 +11,10 @@ import textwrap
 import time
 from pathlib import Path
 
+from conftest import require_data
+
 from flows.prefect_server import start_early
+from tasks.logs.fixtures import sevenscenes_to_log
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -72,3 +75,26 @@ def test_nothing_is_started_once_prefect_is_imported() -> None:
     import prefect  # noqa: F401  (this test session's settings are fixed)
 
     assert start_early() is None
+
+
+def test_a_dask_run_records_every_task_in_the_warehouse_prefect_database(tmp_path: Path) -> None:
+    """`bridgenav run --runner dask`: the local cluster's workers inherit the command's
+    PREFECT_API_URL (its early server), and each task they ran is recorded, completed."""
+    src = require_data("sevenscenes-redkitchen")
+    bag = sevenscenes_to_log(src, tmp_path / "kitchen.bag", "ros1", with_tf=True, n_frames=6,
+                             compressed=True)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
+    env.pop("BRIDGENAV_OWN_PREFECT_API", None)
+    wh = tmp_path / "wh"
+    out = subprocess.run(
+        [str(Path(sys.executable).with_name("bridgenav")), "--warehouse", str(wh), "run",
+         str(bag), "--robot-id", "r1", "--env-id", "kitchen", "--runner", "dask",
+         "--dask-workers", "2"],
+        env=env, capture_output=True, text=True, timeout=300, check=False,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    with sqlite3.connect(wh / ".prefect" / "prefect.db") as db:
+        tasks = db.execute("SELECT name, state_type FROM task_run").fetchall()
+    stages = sorted(name.rsplit("-", 1)[0] for name, _ in tasks)
+    assert stages == ["build-map", "cut-crops", "estimate-poses", "ingest-log", "segment-log"]
+    assert {state for _, state in tasks} == {"COMPLETED"}
