@@ -3,14 +3,18 @@
 Without PREFECT_API_URL, Prefect boots a server process (uvicorn running Prefect's own app) on
 the first flow call, and waits several seconds for it.  Starting that same process before the
 command imports torch, open3d and the flows lets both use a core each: the command then finds
-the server ready, or nearly.  The process is stopped when the command exits.
+the server ready, or nearly.  The process is stopped when the command exits, and on Linux also
+when the command is killed.
 """
 
 from __future__ import annotations
 
 import atexit
+import ctypes
+import ctypes.util
 import importlib.util
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -68,6 +72,17 @@ class EarlyServer:
 _SERVER: EarlyServer | None = None
 
 
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In the server process, before it runs: on Linux, ask for SIGTERM when the command that
+    started it dies, however it dies (a SIGKILLed command runs no atexit handler)."""
+    name = ctypes.util.find_library("c")
+    if name is not None:
+        ctypes.CDLL(name).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))
@@ -104,6 +119,7 @@ def start_early(timeout_s: float = 60.0) -> EarlyServer | None:
             "PREFECT__SERVER_EPHEMERAL": "1",
             "PREFECT__SERVER_FINAL": "1",
         },
+        preexec_fn=_die_with_parent if sys.platform == "linux" else None,
     )
     api_url = f"http://127.0.0.1:{port}/api"
     os.environ["PREFECT_API_URL"] = api_url

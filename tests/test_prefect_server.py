@@ -11,6 +11,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import pytest
 from conftest import require_data
 
 from flows.prefect_server import start_early
@@ -98,3 +99,33 @@ def test_a_dask_run_records_every_task_in_the_warehouse_prefect_database(tmp_pat
     stages = sorted(name.rsplit("-", 1)[0] for name, _ in tasks)
     assert stages == ["build-map", "cut-crops", "estimate-poses", "ingest-log", "segment-log"]
     assert {state for _, state in tasks} == {"COMPLETED"}
+
+
+KILLED = textwrap.dedent(
+    """
+    import os, signal, sys
+    from pathlib import Path
+    from flows.prefect_env import configure_prefect
+    from flows.prefect_server import start_early, wait_ready
+
+    configure_prefect(Path(sys.argv[1]))
+    server = start_early()
+    wait_ready()
+    print(server.process.pid, flush=True)
+    os.kill(os.getpid(), signal.SIGKILL)  # no atexit handler runs
+    """
+)
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="parent-death signal is Linux's")
+def test_the_server_of_a_killed_command_does_not_outlive_it(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
+    env.pop("BRIDGENAV_OWN_PREFECT_API", None)
+    out = subprocess.run([sys.executable, "-c", KILLED, str(tmp_path)], cwd=REPO, env=env,
+                         capture_output=True, text=True, timeout=180, check=False)
+    assert out.returncode == -9, out.stderr[-3000:]
+    pid = int(out.stdout.strip().splitlines()[-1])
+    deadline = time.monotonic() + 15
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(pid)
