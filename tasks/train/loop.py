@@ -94,14 +94,18 @@ def step_loss(
 ) -> StepLoss:
     """The CrossIA / SimView pair loss on backbone features, plus the DANN term when the model
     has a domain head: both views (robot crops and photos) train the discriminator behind a
-    gradient reversal of weight `reversal`. Shared by the fresh and the cached-feature loops."""
+    gradient reversal of weight `reversal`. Shared by the fresh and the cached-feature loops.
+
+    The discriminator sees the L2-normalised feature (the one retrieval uses): on the raw
+    feature the reversed gradient grows the feature's norm without bound, the logits with it,
+    and training diverged (domain loss 26 -> 250, SR 0 on the demo world)."""
     z1, z2 = model.projector(f1), model.projector(f2)
     p1, p2 = model.predictor(z1), model.predictor(z2)
     labels = batch.labels.to(f1.device)
     pair = pair_loss(p1, p2, z1, z2, model.classifier(f1), model.classifier(f2), labels)
     if model.domain_head is None:
         return StepLoss(pair.total, pair, None)
-    feats = reverse_grad(torch.cat([f1, f2]), reversal)
+    feats = reverse_grad(F.normalize(torch.cat([f1, f2]), dim=1), reversal)
     domains = torch.cat([batch.first, batch.second]).ge(n_crops).long().to(f1.device)
     domain = F.cross_entropy(model.domain_head(feats), domains)
     return StepLoss(pair.total + config.dann.loss_weight * domain, pair, domain)
