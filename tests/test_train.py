@@ -279,3 +279,21 @@ def test_crossia_bridges_a_toy_domain_gap(tmp_path: Path, feature_cache: str) ->
     result.save(path)
     after = _mrr(load_trained_encoder(path), queries, data, cfg.eval_size)
     assert after > before + 0.05, (before, after)
+
+
+@pytest.mark.slow
+def test_crossia_dann_stays_stable_and_bridges_a_toy_domain_gap(tmp_path: Path) -> None:
+    """The adversarial branch must not blow up the features: a 2-class cross-entropy on
+    bounded logits stays near log 2, and retrieval still improves."""
+    data = toy_data(crops_per=8, photos_per=2, seed=0)
+    queries = toy_data(crops_per=1, photos_per=3, seed=1)
+    cfg = TrainConfig(method="crossia_dann", input_size=64, epochs=5, batch_size=16, seed=0,
+                      feature_cache="augmented")
+    before = _mrr(build_encoder("efficientnet_lite0"), queries, data, cfg.eval_size)
+    result = train_encoder(data, cfg)
+    domains = [e.domain for e in result.curve]
+    assert all(d is not None and d < 2.0 for d in domains), domains
+    path = tmp_path / "toy-dann.pth"
+    result.save(path)
+    after = _mrr(load_trained_encoder(path), queries, data, cfg.eval_size)
+    assert after > before + 0.05, (before, after)
