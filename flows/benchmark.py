@@ -46,7 +46,6 @@ def benchmark_flow(
             link_photos_task(warehouse, DEMO_ENV, deblur, world, None)
         for method, shots, deblurred in PROTOCOL:
             deblur = deblur_method if deblurred else "none"
-            t0 = time.perf_counter()
             train_s = None
             if method in ("sift", "pretrained"):
                 version = None if method == "sift" else PRETRAINED
@@ -54,6 +53,7 @@ def benchmark_flow(
                 model = train_task(warehouse, DEMO_ENV, method, shots, deblur, {}, seed, progress)
                 version, shots = model["model_version"], model["shots"]
                 train_s = model.get("wall_s")
+            t0 = time.perf_counter()  # eval s: embedding and evaluation, after any training
             if version is not None:
                 embed_task(warehouse, DEMO_ENV, version, deblur, False, progress)
             ev = evaluate_task(
