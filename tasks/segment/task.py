@@ -69,13 +69,29 @@ def segment_chunk_task(
     frames = read_partition(warehouse, "frames", values).sort_by("frame_idx")
     start = frames.num_rows * chunk // n_chunks
     stop = frames.num_rows * (chunk + 1) // n_chunks
+    return _segment_frames(warehouse, entry, deblur, config, _fingerprint(inputs, config),
+                           frames.slice(start, stop - start))
+
+
+def _segment_frames(
+    warehouse: WarehouseRoot,
+    entry: LogEntry,
+    deblur: str,
+    config: SegmentConfig,
+    fingerprint: str,
+    frames: pa.Table,
+    progress: bool = False,
+) -> pa.Table:
+    """Segments of some of the log's frames, with its poses and (deblurred) colour images."""
+    values = _partition(entry, deblur)
     return segment_log(
-        frames.slice(start, stop - start),
+        frames,
         read_partition(warehouse, "poses", values),
         config,
-        _fingerprint(inputs, config),
+        fingerprint,
         deblur=deblur,
         rgb_override=deblurred_rgb(warehouse, entry, deblur),
+        progress=progress,
     )
 
 
@@ -105,15 +121,8 @@ def segment_task(
             table = _concat_chunks(parts)
             chunks = {"chunks": len(parts)}
         else:
-            table = segment_log(
-                read_partition(warehouse, "frames", values),
-                read_partition(warehouse, "poses", values),
-                config,
-                fp,
-                deblur=deblur,
-                rgb_override=deblurred_rgb(warehouse, entry, deblur),
-                progress=progress,
-            )
+            frames = read_partition(warehouse, "frames", values)
+            table = _segment_frames(warehouse, entry, deblur, config, fp, frames, progress)
             chunks = {}
         return {"segments": table}, {
             "segments": int(sum(table["n_segments"].to_pylist())),
