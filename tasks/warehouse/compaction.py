@@ -19,7 +19,7 @@ import pyarrow.parquet as pq
 from schemas.tables import get_spec
 from tasks.warehouse.failpoints import failpoint
 from tasks.warehouse.location import RemoteWarehouse, WarehouseRoot
-from tasks.warehouse.store import _partition_files, distinct_rows, write_partition
+from tasks.warehouse.store import distinct_rows, partition_files, write_partition
 
 #: An append-only partition holding more files than this is merged into one.
 MERGE_ABOVE_FILES = 32
@@ -36,7 +36,7 @@ def merge_partition(
     spec = get_spec(table_name)
     if not spec.append_only:
         raise ValueError(f"table {table_name} is replaced by partition, not appended to")
-    files, fs = _partition_files(root, table_name, values)
+    files, fs = partition_files(root, table_name, values)
     if len(files) <= above:
         return 0
     rows = distinct_rows(

@@ -157,7 +157,7 @@ def _arrow_fs(wh: RemoteWarehouse) -> PyFileSystem:
     return PyFileSystem(FSSpecHandler(wh.fs))
 
 
-def _partition_files(
+def partition_files(
     root: WarehouseRoot, table_name: str, values: Mapping[str, object]
 ) -> tuple[list[str], PyFileSystem | None]:
     if isinstance(root, RemoteWarehouse):
@@ -179,7 +179,7 @@ def partition_fingerprint(
 ) -> str | None:
     """Fingerprint recorded in a partition's files, or None when the partition does not exist
     or its files disagree (a replace killed before removing the old file: not current)."""
-    files, fs = _partition_files(root, table_name, values)
+    files, fs = partition_files(root, table_name, values)
     found = {
         (pq.read_schema(f, filesystem=fs).metadata or {}).get(b"bridgenav.fingerprint")
         for f in files
@@ -191,7 +191,7 @@ def partition_fingerprint(
 def read_partition(root: WarehouseRoot, table_name: str, values: Mapping[str, object]) -> pa.Table:
     """All rows of one partition, as the declared schema; empty when it does not exist."""
     spec = get_spec(table_name)
-    files, fs = _partition_files(root, table_name, values)
+    files, fs = partition_files(root, table_name, values)
     if not files:
         return spec.arrow_schema.empty_table()
     rows = pa.concat_tables(
