@@ -159,9 +159,11 @@ def frames(scene: Scene) -> list[Frame]:
     return out
 
 
-def build_map(frames: list[Frame], seed: int = 0) -> tuple[InstanceMap, list[dict[int, int]]]:
+def build_map(
+    frames: list[Frame], seed: int = 0, config: MapConfig | None = None
+) -> tuple[InstanceMap, list[dict[int, int]]]:
     rng = np.random.default_rng(seed)
-    m = InstanceMap(MapConfig())
+    m = InstanceMap(config or MapConfig())
     returned = []
     for labels, depth, pose in frames:
         segments = corrupt(labels, rng)
@@ -202,6 +204,19 @@ def gt_to_instance(scene: Scene, built: InstanceMap) -> dict[int, int]:
     gt_ijk, gt_ids = gt_voxels(scene, built.config.voxel_size)
     matches = match_instances(ijk, ids, gt_ijk, gt_ids, built.config.voxel_size)["matches"]
     return {g: m for m, g, _ in matches}
+
+
+def test_instances_longer_than_the_limit_are_dropped_as_structure(
+    scene: Scene, frames: list[Frame]
+) -> None:
+    # Object 3 is 0.22 m tall; every other object is at most 0.16 m on any side.
+    short, _ = build_map(frames, config=MapConfig(max_instance_extent_m=0.2))
+    kept = set(gt_to_instance(scene, short))
+    assert kept == set(scene.object_points) - {3}
+    ijk, ids = short.instance_voxels()
+    for inst in np.unique(ids):
+        span = ijk[ids == inst].max(axis=0) - ijk[ids == inst].min(axis=0) + 1
+        assert span.max() * short.config.voxel_size <= 0.2 + 1e-9
 
 
 def test_segment_ids_map_to_one_instance_per_object(frames: list[Frame]) -> None:

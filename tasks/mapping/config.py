@@ -35,7 +35,7 @@ class MapConfig(BaseModel):
         " within this many voxels of each other counting as one cluster (0 keeps all voxels)",
     )
     max_instance_extent_m: float = Field(
-        default=0.5,
+        default=0.36,
         gt=0,
         description="instances whose bounding box is longer than this on any side after"
         " finalize() are structure (walls, furniture), not objects, and are dropped",
