@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from tasks.benchmark.ground_truth import (
+    LINK_TOLERANCE_VOXELS,
     WorldTruth,
     crop_label_accuracy,
     depth_by_gt_frame,
@@ -146,8 +147,10 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
         seen = observed_samples(truth, *depth_by_gt_frame(truth, frames), voxel_size(voxels))
         whole = match_map(truth, voxels, poses)
         matched = match_map(truth, voxels, poses, seen)
+        near = match_map(truth, voxels, poses, seen, tolerance_voxels=LINK_TOLERANCE_VOXELS)
         labels = crop_label_accuracy(truth, crops, matched["object_of_instance"])
-    instance_of = {g: m for m, g in matched["object_of_instance"].items()}
+        near_labels = crop_label_accuracy(truth, crops, near["object_of_instance"])
+    instance_of = {g: m for m, g in near["object_of_instance"].items()}
     by_name = {o["name"]: int(o["id"]) for o in truth.objects}
     frames_per_target = {}
     for name in truth.targets:
@@ -173,6 +176,11 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
             "the part of their surface the frames saw (inside the object's mask, within 3 cm "
             "of the measured depth)",
         },
+        "instances_within_one_voxel": {k: near[k] for k in ("precision", "recall", "mean_iou")}
+        | {
+            "rule": "as 'instances', a voxel overlapping an object when within one voxel of its "
+            "seen surface (an instance and an object overlap by the smaller of the two counts)",
+        },
         "instances_whole_surface": {k: whole[k] for k in ("precision", "recall", "mean_iou")}
         | {
             "n_gt_objects": whole["n_objects"],
@@ -182,6 +190,10 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
             "n_crops": crops.num_rows,
             "n_frames": timing["frames"],
             "label_accuracy": labels["accuracy"],
+            "label_accuracy_within_one_voxel": near_labels["accuracy"],
+            "label_rule": "a crop is right when its instance is the one matched to the object "
+            "covering most of its box ('instances' matching; the second figure with the "
+            "within-one-voxel matching, which also gives target_crop_frames)",
             "instances_with_crops": len(set(crops["instance_id"].to_pylist())),
             "target_crop_frames": frames_per_target,
             "targets_with_crops": sum(1 for v in frames_per_target.values() if v > 0),

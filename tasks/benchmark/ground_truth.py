@@ -20,6 +20,10 @@ from tasks.transforms import umeyama_se3
 
 MASK_OFFSET = 1  # gt mask value = object id + 1; 0 is background
 OBJECT_MIN_EXTENT_M = 0.05
+#: Which instance is which object (photo links in benchmark mode, crop labels): surfaces may
+#: agree to within a voxel, since estimated poses and depth noise put a map's surface up to a
+#: voxel off the true one (strict voxel equality misses objects the map does hold).
+LINK_TOLERANCE_VOXELS = 1
 
 
 def read_ply_points(path: Path) -> NDArray[np.float32]:
@@ -211,14 +215,19 @@ def match_map(
     voxels: pa.Table,
     poses: pa.Table | None = None,
     observed: dict[int, NDArray[np.bool_]] | None = None,
+    tolerance_voxels: int = 0,
 ) -> dict[str, Any]:
     """Instance precision/recall/IoU against objects above 5 cm (their seen surface when
-    ``observed`` is given: see observed_samples), and instance -> object id."""
+    ``observed`` is given: see observed_samples), and instance -> object id; voxels overlap
+    when equal, or within ``tolerance_voxels`` (see match_instances)."""
     ijk, ids, size = instance_voxels(voxels)
     align = map_from_world(truth, poses) if poses is not None else None
     gt_ijk, gt_ids = truth.voxels(size, align, observed)
-    result = match_instances(ijk, ids, gt_ijk, gt_ids, size, min_extent_m=OBJECT_MIN_EXTENT_M)
-    everything = match_instances(ijk, ids, gt_ijk, gt_ids, size)
+    result = match_instances(
+        ijk, ids, gt_ijk, gt_ids, size, min_extent_m=OBJECT_MIN_EXTENT_M,
+        tolerance_voxels=tolerance_voxels,
+    )
+    everything = match_instances(ijk, ids, gt_ijk, gt_ids, size, tolerance_voxels=tolerance_voxels)
     result["object_of_instance"] = {int(m): int(g) for m, g, _ in everything["matches"]}
     result["n_instances"] = len(np.unique(ids))
     result["n_objects"] = len(np.unique(gt_ids))

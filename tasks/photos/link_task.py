@@ -11,7 +11,12 @@ import pyarrow.compute as pc
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from tasks.benchmark.ground_truth import WorldTruth, links_from_truth, match_map
+from tasks.benchmark.ground_truth import (
+    LINK_TOLERANCE_VOXELS,
+    WorldTruth,
+    links_from_truth,
+    match_map,
+)
 from tasks.datasets import current_map_version
 from tasks.encoders.build import build_encoder
 from tasks.encoders.embed import embed_images
@@ -123,7 +128,7 @@ def link_photos_task(
         truth = WorldTruth(ground_truth)
         voxels = read_partition(warehouse, "voxels", {"env_id": env_id, "map_version": map_version})
         poses = read_table(warehouse, "poses", filters=[("env_id", "=", env_id)])
-        matched = match_map(truth, voxels, poses)
+        matched = match_map(truth, voxels, poses, tolerance_voxels=LINK_TOLERANCE_VOXELS)
         links = link_by_ground_truth(links_from_truth(truth, matched["object_of_instance"]))
         unlinked = {n: 0.0 for n in truth.targets if n not in {lk.object_name for lk in links}}
     else:
