@@ -99,8 +99,7 @@ def _grow(labels: Labels, allowed: Mask) -> Labels:
 
 
 def _relabel(labels: Labels) -> Labels:
-    present = np.unique(labels)
-    present = present[present > 0]
+    present = np.flatnonzero(np.bincount(labels.ravel())[1:]) + 1
     remap = np.zeros(int(labels.max()) + 1, dtype=np.int32)
     remap[present] = np.arange(1, len(present) + 1, dtype=np.int32)
     return remap[labels]

@@ -76,14 +76,25 @@ def _normals(points: F32, valid: Mask) -> tuple[F32, Mask]:
     gy = np.zeros_like(points)
     gx[:, 1:-1] = points[:, 2:] - points[:, :-2]
     gy[1:-1] = points[2:] - points[:-2]
-    normals = np.cross(gy, gx)
-    length = np.linalg.norm(normals, axis=-1)
+    normals = _cross(gy, gx)
+    length = np.sqrt(np.einsum("ijk,ijk->ij", normals, normals))
     kernel = np.ones((3, 3), np.uint8)
     has_normal = cv2.erode(valid.astype(np.uint8), kernel, borderValue=0).astype(bool)
     has_normal &= length > 0
     normals /= np.where(has_normal, length, 1.0)[..., None]
     normals[~has_normal] = 0
     return normals.astype(np.float32), has_normal
+
+
+def _cross(a: F32, b: F32) -> F32:
+    """a x b over the last axis (np.cross is several times slower on HxWx3 images)."""
+    out = np.empty_like(a)
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    np.subtract(ay * bz, az * by, out=out[..., 0])
+    np.subtract(az * bx, ax * bz, out=out[..., 1])
+    np.subtract(ax * by, ay * bx, out=out[..., 2])
+    return out
 
 
 @dataclass(frozen=True)
@@ -130,7 +141,7 @@ def label_extents(labels: NDArray[np.int32], count: int, frame: WorkingFrame) ->
         return extents
     order = np.argsort(ids, kind="stable")
     ids = ids[order]
-    pts = frame.points.reshape(-1, 3)[keep][order]
+    pts = frame.points.reshape(-1, 3)[np.flatnonzero(keep)[order]]
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
     span = np.maximum.reduceat(pts, starts, axis=0) - np.minimum.reduceat(pts, starts, axis=0)
     extents[ids[starts]] = np.linalg.norm(span, axis=1)
