@@ -118,6 +118,30 @@ def test_catalog_views_exist_for_every_table_even_when_empty(tmp_path: Path) -> 
         con.close()
 
 
+def test_view_reads_a_column_older_files_lack_as_null(tmp_path: Path) -> None:
+    """Files written before a schema version added a column keep the view working."""
+    write_partition(tmp_path, "poses", _poses("a", 2), "a" * 64)
+    old = partition_dir(tmp_path, "poses", {"env_id": "home", "log_id": "b"})
+    old.mkdir(parents=True)
+    pq.write_table(_poses("b", 3).drop_columns(["source"]), old / "part-old.parquet")
+    refresh_catalog(tmp_path)
+    con = connect(tmp_path)
+    try:
+        rows = con.execute("SELECT log_id, source FROM poses ORDER BY log_id, frame_idx").fetchall()
+        assert rows == [("a", "tf"), ("a", "tf"), ("b", None), ("b", None), ("b", None)]
+    finally:
+        con.close()
+    (partition_dir(tmp_path, "poses", {"env_id": "home", "log_id": "a"})).joinpath(
+        "part-" + "a" * 16 + ".parquet"
+    ).unlink()
+    refresh_catalog(tmp_path)  # now no file has the column at all
+    con = connect(tmp_path)
+    try:
+        assert con.execute("SELECT count(*), count(source) FROM poses").fetchone() == (3, 0)
+    finally:
+        con.close()
+
+
 def test_a_killed_write_leaves_no_visible_file(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -22,7 +22,7 @@ from schemas.tables import TABLES
 from tasks.benchmark.ground_truth import WorldTruth, map_from_world
 from tasks.datasets import DataError, current_map_version
 from tasks.evaluate.tables import METHODS, REPORT_NAMES
-from tasks.warehouse.catalog import attach_filesystem, view_sql
+from tasks.warehouse.catalog import attach_filesystem, create_view
 from tasks.warehouse.location import WarehouseRoot
 
 F32 = NDArray[np.float32]
@@ -49,7 +49,7 @@ class Warehouse:
         self._con = duckdb.connect()
         attach_filesystem(self._con, root)
         for spec in TABLES.values():
-            self._con.execute(view_sql(root, spec))
+            create_view(self._con, root, spec)
 
     def close(self) -> None:
         self._con.close()

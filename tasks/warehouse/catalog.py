@@ -52,20 +52,24 @@ def _glob(root: WarehouseRoot, table: str) -> str | None:
     return None
 
 
-def view_sql(root: WarehouseRoot, spec: TableSpec) -> str:
+def create_view(con: duckdb.DuckDBPyConnection, root: WarehouseRoot, spec: TableSpec) -> None:
+    """The table's view with the current schema's columns and types. A column none of the
+    table's files has yet (files written under an older schema version, before the stage that
+    writes them ran again) reads as NULL rather than breaking the view."""
     glob = _glob(root, spec.name)
-    if glob is not None:
-        casts = ", ".join(
-            f"CAST({f.name} AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema
-        )
-        quoted = glob.replace("'", "''")
-        distinct = "DISTINCT " if spec.append_only else ""
-        return (
-            f"CREATE OR REPLACE VIEW {spec.name} AS SELECT {distinct}{casts} FROM "
-            f"read_parquet('{quoted}', hive_partitioning = false, union_by_name = true)"
-        )
-    cols = ", ".join(f"CAST(NULL AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema)
-    return f"CREATE OR REPLACE VIEW {spec.name} AS SELECT {cols} WHERE false"
+    if glob is None:
+        cols = ", ".join(f"CAST(NULL AS {duckdb_type(f.type)}) AS {f.name}" for f in spec.schema)
+        con.execute(f"CREATE OR REPLACE VIEW {spec.name} AS SELECT {cols} WHERE false")
+        return
+    quoted = glob.replace("'", "''")
+    source = f"read_parquet('{quoted}', hive_partitioning = false, union_by_name = true)"
+    present = {row[0] for row in con.execute(f"DESCRIBE SELECT * FROM {source}").fetchall()}
+    casts = ", ".join(
+        f"CAST({f.name if f.name in present else 'NULL'} AS {duckdb_type(f.type)}) AS {f.name}"
+        for f in spec.schema
+    )
+    distinct = "DISTINCT " if spec.append_only else ""
+    con.execute(f"CREATE OR REPLACE VIEW {spec.name} AS SELECT {distinct}{casts} FROM {source}")
 
 
 def attach_filesystem(con: duckdb.DuckDBPyConnection, root: WarehouseRoot) -> None:
@@ -86,7 +90,7 @@ def refresh_catalog(root: WarehouseRoot) -> Path:
     try:
         attach_filesystem(con, root)
         for spec in TABLES.values():
-            con.execute(view_sql(root, spec))
+            create_view(con, root, spec)
     finally:
         con.close()
     return path
