@@ -48,7 +48,7 @@ POSE7 = [_f(c, pa.float64()) for c in ("x", "y", "z", "qx", "qy", "qz", "qw")]
 _SPECS = [
     TableSpec(
         "frames",
-        1,
+        2,
         pa.schema(
             [
                 ROBOT,
@@ -66,7 +66,8 @@ _SPECS = [
                 _f("rgb_format", pa.string()),  # 'jpeg' (passed through) or 'png' (lossless)
                 _f("rgb", pa.binary()),
                 _f("depth_stamp_ns", pa.int64(), nullable=True),
-                _f("depth_png", pa.binary(), nullable=True),  # uint16 millimetres, 0 = no reading
+                # uint16 millimetres (0 = no reading) as tasks.frame_codec.encode_depth_mm writes
+                _f("depth_mm", pa.binary(), nullable=True),
                 _f("odom_pose", pa.list_(pa.float64(), 7), nullable=True),  # camera in odom frame
                 _f("odom_source", pa.string(), nullable=True),  # 'odometry' | 'tf' | 'dataset'
                 _f("blur_score", pa.float32(), nullable=True),  # variance of the Laplacian

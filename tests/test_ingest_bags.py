@@ -9,6 +9,7 @@ import pytest
 from ingest_fixtures import N_FRAMES, SEVENSCENES, decode, require, sevenscenes_frame
 
 from schemas.tables import validate
+from tasks.frame_codec import decode_depth_mm
 from tasks.ingest import IngestOptions, IngestResult, LogMeta, detect_log_kind, ingest_log
 from tasks.logs.fixtures import CAMERA_FRAME, DEFAULT_START_NS, sevenscenes_to_log
 from tasks.logs.folders import sevenscenes_stamp_ns
@@ -42,8 +43,8 @@ def _check_stamps_and_depth(result: IngestResult) -> None:
     want = [DEFAULT_START_NS + sevenscenes_stamp_ns(i) for i in range(N_FRAMES)]
     assert frames["stamp_ns"].to_pylist() == want
     assert frames["depth_stamp_ns"].to_pylist() == want
-    for i, depth_png in enumerate(frames["depth_png"].to_pylist()):
-        assert np.array_equal(decode(depth_png), sevenscenes_frame(i)[2])
+    for i, data in enumerate(frames["depth_mm"].to_pylist()):
+        assert np.array_equal(decode_depth_mm(data, (480, 640)), sevenscenes_frame(i)[2])
     validate("frames", frames)
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from ingest_fixtures import RGBD_FORMATS, SEVENSCENES, decode, require, sevenscenes_frame
 
+from tasks.frame_codec import decode_depth_mm
 from tasks.ingest import IngestOptions, LogMeta, detect_log_kind, ingest_log
 from tasks.logs.folders import TUM_FREIBURG1_INTRINSICS
 from tasks.transforms import matrix_to_pose7, pose7_to_matrix
@@ -18,7 +19,7 @@ from tasks.transforms import matrix_to_pose7, pose7_to_matrix
 META = LogMeta("robot1", "kitchen", "log1")
 
 
-def test_sevenscenes_folder_passes_files_through_with_dataset_poses() -> None:
+def test_sevenscenes_folder_keeps_jpeg_bytes_and_depth_values_with_dataset_poses() -> None:
     src = require(SEVENSCENES)
     result = ingest_log(src, META, IngestOptions(max_frames=20), "fp")
     frames = result.frames
@@ -31,8 +32,8 @@ def test_sevenscenes_folder_passes_files_through_with_dataset_poses() -> None:
     for i in range(20):
         jpeg, _, depth, pose = sevenscenes_frame(i)
         assert frames["rgb"][i].as_py() == jpeg
-        assert frames["depth_png"][i].as_py() == (src / f"frame-{i:06d}.depth.png").read_bytes()
-        assert np.array_equal(decode(frames["depth_png"][i].as_py()), depth)
+        stored = decode_depth_mm(frames["depth_mm"][i].as_py(), (480, 640))
+        assert stored.dtype == np.uint16 and np.array_equal(stored, depth)
         assert np.allclose(frames["odom_pose"][i].as_py(), matrix_to_pose7(pose), atol=1e-12)
     assert frames["fx"][0].as_py() == 585.0 and frames["cy"][0].as_py() == 240.0
 
@@ -76,7 +77,7 @@ def test_tum_folder_converts_depth_to_millimetres_and_interpolates_ground_truth(
     assert frames["depth_stamp_ns"].to_pylist() == [1305031102_005000000, 1305031102_105000000]
     raw = decode((RGBD_FORMATS / "TUM_depth.png").read_bytes())
     assert raw.dtype == np.uint16
-    mm = decode(frames["depth_png"][0].as_py())
+    mm = decode_depth_mm(frames["depth_mm"][0].as_py(), raw.shape)
     assert mm.dtype == np.uint16
     assert np.array_equal(mm, np.rint(raw / 5.0).astype(np.uint16))
     color = cv2.imread(str(RGBD_FORMATS / "TUM_color.png"), cv2.IMREAD_COLOR)

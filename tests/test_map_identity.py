@@ -25,7 +25,7 @@ from test_mapping import (
     sample_surface,
 )
 
-from tasks.frame_codec import Frame, encode_rgb_png
+from tasks.frame_codec import Frame, encode_depth_mm, encode_rgb_png
 from tasks.logs.manifest import LogEntry
 from tasks.mapping.appearance import instance_histograms
 from tasks.mapping.evaluate import match_instances as match_to_truth
@@ -238,15 +238,13 @@ def write_log(
     lut = np.full((8, 3), 120, np.uint8)
     for obj, rgb in COLOURS.items():
         lut[obj] = rgb
-    frames: dict[str, list[object]] = {k: [] for k in ("rgb", "depth_png", "odom_pose", "labels")}
+    frames: dict[str, list[object]] = {k: [] for k in ("rgb", "depth_mm", "odom_pose", "labels")}
     poses = []
     for angle in angles:
         pose = orbit_pose(float(angle))
         labels, depth = render_gt(scene, pose)
         frames["rgb"].append(encode_rgb_png(lut[labels]))
-        frames["depth_png"].append(
-            cv2.imencode(".png", np.round(depth * 1000).astype(np.uint16))[1].tobytes()
-        )
+        frames["depth_mm"].append(encode_depth_mm(np.round(depth * 1000).astype(np.uint16)))
         frames["labels"].append(
             cv2.imencode(".png", corrupt(labels, rng).astype(np.uint16))[1].tobytes()
         )
@@ -274,7 +272,7 @@ def write_log(
                 "rgb_format": ["png"] * n,
                 "rgb": frames["rgb"],
                 "depth_stamp_ns": stamps,
-                "depth_png": frames["depth_png"],
+                "depth_mm": frames["depth_mm"],
                 "odom_pose": [list(p) for p in poses],
                 "odom_source": ["dataset"] * n,
                 "blur_score": [500.0] * n,

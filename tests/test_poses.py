@@ -113,11 +113,11 @@ def test_estimate_is_anchored_to_partial_odometry(kitchen: tuple[pa.Table, np.nd
 
 def test_frames_without_depth_count_as_failed_steps(kitchen: tuple[pa.Table, np.ndarray]) -> None:
     frames = kitchen[0].slice(0, 20)
-    depth = frames.column("depth_png").to_pylist()
+    depth = frames.column("depth_mm").to_pylist()
     depth[7] = None
-    depth[8] = b"not a png"
-    i = frames.schema.get_field_index("depth_png")
-    frames = frames.set_column(i, "depth_png", pa.array(depth, pa.binary()))
+    depth[8] = b"not a depth payload"
+    i = frames.schema.get_field_index("depth_mm")
+    frames = frames.set_column(i, "depth_mm", pa.array(depth, pa.binary()))
     for method in ("rgbd_odometry", "kiss_icp_depth"):
         config = PoseConfig(method=method)  # type: ignore[arg-type]
         poses, report = estimate_poses(frames, empty_scans(), config, "fp")

@@ -77,7 +77,7 @@ def synthetic_log() -> tuple[pa.Table, pa.Table, np.ndarray]:
         "frame_idx": list(range(m)), "stamp_ns": frame_ns, "camera_frame": ["camera"] * m,
         "width": [640] * m, "height": [480] * m, "fx": [500.0] * m, "fy": [500.0] * m,
         "cx": [320.0] * m, "cy": [240.0] * m, "rgb_format": ["png"] * m, "rgb": [b""] * m,
-        "depth_stamp_ns": [None] * m, "depth_png": [None] * m, "odom_pose": [None] * m,
+        "depth_stamp_ns": [None] * m, "depth_mm": [None] * m, "odom_pose": [None] * m,
         "odom_source": [None] * m, "blur_score": [None] * m, "fingerprint": ["f"] * m,
     }
     spec = schemas.get_spec("frames").arrow_schema

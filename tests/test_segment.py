@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from tasks.frame_codec import decode_rgb
 from tasks.segment import SegmentConfig, Segmenter, labels_to_png, png_to_labels, segment_frame
 from tasks.segment.fastsam import masks_to_labels
 from tests.conftest import require_data
@@ -130,6 +131,20 @@ def _disc(centre: tuple[int, int], radius: int, shape: tuple[int, int] = SHAPE) 
     mask = np.zeros(shape, np.float32)
     cv2.circle(mask, centre, radius, 1.0, -1)
     return mask
+
+
+def test_colour_decoded_at_working_resolution_segments_like_the_full_image() -> None:
+    """segment_log decodes JPEGs at 1/downscale; the labels barely move."""
+    root = require_data("sevenscenes-redkitchen")
+    jpeg = (root / "frame-000000.color.jpg").read_bytes()
+    _, depth = _sevenscenes_frame(0)
+    full = segment_frame(decode_rgb(jpeg), depth, INTRINSICS, SegmentConfig(world_z_up=False))
+    half = segment_frame(decode_rgb(jpeg, 2), depth, INTRINSICS, SegmentConfig(world_z_up=False))
+    assert half.shape == full.shape
+    assert abs(int(half.max()) - int(full.max())) <= 1
+    assert ((half > 0) == (full > 0)).mean() > 0.97
+    with pytest.raises(ValueError, match="differ in size"):
+        segment_frame(decode_rgb(jpeg, 4), depth, INTRINSICS, SegmentConfig(world_z_up=False))
 
 
 def test_fastsam_adapter_filters_and_resolves_overlaps() -> None:

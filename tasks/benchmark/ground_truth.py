@@ -171,14 +171,14 @@ def depth_by_gt_frame(
 ) -> tuple[dict[int, NDArray[np.float32]], tuple[float, float, float, float]]:
     """The log's depth images keyed by the world's frame numbers, and the intrinsics."""
     cols = frames.select(
-        ["stamp_ns", "width", "height", "fx", "fy", "cx", "cy", "depth_png"]
+        ["stamp_ns", "width", "height", "fx", "fy", "cx", "cy", "depth_mm"]
     ).to_pydict()
     depth: dict[int, NDArray[np.float32]] = {}
     for i, stamp in enumerate(cols["stamp_ns"]):
         frame = truth.frame_of_stamp.get(int(stamp))
         if frame is not None:
             shape = (cols["height"][i], cols["width"][i])
-            depth[frame] = decode_depth_m(cols["depth_png"][i], shape)
+            depth[frame] = decode_depth_m(cols["depth_mm"][i], shape)
     if not cols["stamp_ns"]:
         raise ValueError("the log has no frames")
     k = (cols["fx"][0], cols["fy"][0], cols["cx"][0], cols["cy"][0])

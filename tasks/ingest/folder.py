@@ -1,4 +1,6 @@
-"""Ingest a 7-Scenes or TUM frame folder: JPEG and millimetre PNG files pass through as they are."""
+"""Ingest a 7-Scenes or TUM frame folder: JPEG files pass through as they are, depth PNGs are
+read into millimetres (TUM stores 5000 units per metre) and stored as the frames table encodes
+depth."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from tasks.frame_codec import encode_depth_mm
 from tasks.ingest.models import IngestOptions
 from tasks.ingest.pool import EncodePool, single_threaded_opencv
 from tasks.ingest.sync import first_frames, pair_nearest
@@ -19,33 +22,29 @@ from tasks.logs.decode import (
     DecodeError,
     EncodedRgb,
     depth_mm_from_metres,
-    encode_png,
     encode_rgb_bytes,
-    png_header,
 )
 from tasks.logs.errors import IngestError
 from tasks.logs.folders import MM_PER_METRE, FolderListing, list_sevenscenes, list_tum
 from tasks.transforms import matrix_to_pose7
 
 CAMERA_FRAME = "camera"
-GREY = 0  # PNG colour type
 
 
 def rgb_from_file(path: Path) -> EncodedRgb:
     return encode_rgb_bytes(path.read_bytes())
 
 
-def depth_png_from_file(path: Path, per_metre: float) -> bytes:
+def depth_mm_from_file(path: Path, per_metre: float) -> bytes:
     data = path.read_bytes()
-    header = png_header(data)
-    if per_metre == MM_PER_METRE and header is not None and header[2:] == (16, GREY):
-        return data
     if not data:
         raise DecodeError(f"{path} is empty")  # cv2.imdecode asserts on an empty buffer
     raw = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     if raw is None or raw.ndim != 2:
         raise DecodeError(f"{path} is not a single-channel depth image")
-    return encode_png(depth_mm_from_metres(raw.astype(np.float64) / per_metre))
+    if per_metre == MM_PER_METRE and raw.dtype == np.uint16:
+        return encode_depth_mm(np.asarray(raw, dtype=np.uint16))  # millimetres, value for value
+    return encode_depth_mm(depth_mm_from_metres(raw.astype(np.float64) / per_metre))
 
 
 def ingest_folder(path: Path, kind: str, options: IngestOptions, progress: bool) -> Ingested:
@@ -71,7 +70,7 @@ def ingest_folder(path: Path, kind: str, options: IngestOptions, progress: bool)
         jobs = [
             (pair,
              pool.submit(partial(rgb_from_file, listing.rgb[pair.rgb_index][1])),
-             pool.submit(partial(depth_png_from_file, listing.depth[pair.depth_index][1],
+             pool.submit(partial(depth_mm_from_file, listing.depth[pair.depth_index][1],
                                  listing.depth_per_metre)))
             for pair in pairs
         ]

@@ -17,6 +17,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from tasks.frame_codec import encode_depth_mm
 from tasks.ingest.models import IngestOptions
 from tasks.ingest.pool import EncodePool, single_threaded_opencv
 from tasks.ingest.sync import Pair, first_frames, pair_nearest
@@ -28,7 +29,6 @@ from tasks.logs.decode import (
     EncodedRgb,
     depth_mm_from_compressed,
     depth_mm_from_image,
-    encode_png,
     encode_rgb_bytes,
     encode_rgb_image,
     intrinsics_from_camera_info,
@@ -169,14 +169,10 @@ def _rgb_job(topic: ImageTopic, msg: Any) -> Callable[[], EncodedRgb]:
     return lambda: encode_rgb_image(msg)
 
 
-def _depth_png(topic: ImageTopic, msg: Any) -> bytes:
+def _depth_mm(topic: ImageTopic, msg: Any) -> bytes:
     if not topic.compressed:
-        return encode_png(depth_mm_from_image(msg))
-    data = bytes(msg.data)
-    mm = depth_mm_from_compressed(str(msg.format), data)
-    if str(msg.format).split(";")[0].strip() in ("16UC1", "mono16"):
-        return data[12:]  # already a uint16 millimetre PNG, checked by decoding it
-    return encode_png(mm)
+        return encode_depth_mm(depth_mm_from_image(msg))
+    return encode_depth_mm(depth_mm_from_compressed(str(msg.format), bytes(msg.data)))
 
 
 @dataclass
@@ -215,7 +211,7 @@ def _decode(
                 out.rgb[n] = (frame_id, message_stamp_ns(msg, bag_ns),
                               pool.submit(_rgb_job(topics.rgb, msg)))
             else:
-                out.depth[n] = pool.submit(partial(_depth_png, topics.depth, msg))
+                out.depth[n] = pool.submit(partial(_depth_mm, topics.depth, msg))
             if len(out.rgb) + len(out.depth) == len(need_rgb) + len(need_depth):
                 break
     return out
@@ -289,8 +285,8 @@ def ingest_bag(path: Path, kind: str, options: IngestOptions, progress: bool) ->
     sources: set[str] = set()
     for pair in pairs:
         _, stamp, enc = rgb.get(pair.rgb_index, ("", 0, None))
-        depth_png = depth.get(pair.depth_index)
-        if enc is None or depth_png is None:
+        depth_mm = depth.get(pair.depth_index)
+        if enc is None or depth_mm is None:
             skipped["frames_with_corrupt_image"] += 1
             continue
         pose, source = (None, None)
@@ -302,7 +298,7 @@ def ingest_bag(path: Path, kind: str, options: IngestOptions, progress: bool) ->
             else:
                 sources.add(source)
         rows.append(FrameRow(pair.rgb_index, stamp, camera, *intr, enc, pair.depth_stamp_ns,
-                             depth_png, pose, source))
+                             depth_mm, pose, source))
     if world is None and index.tf.edges:
         skipped["no_pose_camera_frame_not_in_tf_tree"] = len(rows)
     last_ns = rows[-1].stamp_ns if rows and options.max_frames is not None else None

@@ -25,7 +25,7 @@ class FrameRow:
     cy: float
     rgb: EncodedRgb
     depth_stamp_ns: int
-    depth_png: bytes
+    depth_mm: bytes  # tasks.frame_codec.encode_depth_mm
     pose: Pose7 | None
     pose_source: str | None
 
@@ -58,7 +58,7 @@ def frames_table(rows: list[FrameRow], meta: LogMeta, fingerprint: str) -> pa.Ta
         "rgb_format": [r.rgb.fmt for r in rows],
         "rgb": [r.rgb.data for r in rows],
         "depth_stamp_ns": [r.depth_stamp_ns for r in rows],
-        "depth_png": [r.depth_png for r in rows],
+        "depth_mm": [r.depth_mm for r in rows],
         "odom_pose": [list(r.pose) if r.pose is not None else None for r in rows],
         "odom_source": [r.pose_source if r.pose is not None else None for r in rows],
         "blur_score": [r.rgb.blur_score for r in rows],

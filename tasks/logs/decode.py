@@ -147,14 +147,6 @@ def is_compressed_depth(fmt: str) -> bool:
     return "compresseddepth" in fmt.lower()
 
 
-def png_header(data: bytes) -> tuple[int, int, int, int] | None:
-    """(width, height, bit depth, colour type) from a PNG's IHDR chunk, None if not a PNG."""
-    if len(data) < 26 or data[:8] != PNG_MAGIC or data[12:16] != b"IHDR":
-        return None
-    w, h, bits, colour = struct.unpack(">IIBB", data[16:26])
-    return w, h, bits, colour
-
-
 def intrinsics_from_camera_info(msg: Any) -> tuple[float, float, float, float]:
     """(fx, fy, cx, cy); ROS2 names the matrix ``k``, ROS1 ``K``."""
     k = np.asarray(msg.k if hasattr(msg, "k") else msg.K, dtype=np.float64)

@@ -6,11 +6,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
 import schemas
+from tasks.frame_codec import encode_depth_mm
 from tasks.poses.config import PoseConfig, PoseMethod
 from tasks.poses.estimate import estimate_poses, evaluate_ate
 
@@ -26,7 +28,8 @@ def sevenscenes_frames(folder: Path, n_frames: int) -> tuple[pa.Table, F64]:
     for i in range(n_frames):
         stem = folder / f"frame-{i:06d}"
         rgb.append(stem.with_suffix(".color.jpg").read_bytes())
-        depth.append(stem.with_suffix(".depth.png").read_bytes())
+        mm = cv2.imread(str(stem.with_suffix(".depth.png")), cv2.IMREAD_UNCHANGED)
+        depth.append(encode_depth_mm(np.asarray(mm, dtype=np.uint16)))
         reference.append(np.loadtxt(stem.with_suffix(".pose.txt")))
     k = np.loadtxt(folder / "camera-intrinsics.txt")
     stamps = [i * 1_000_000_000 // SEVENSCENES_HZ for i in range(n_frames)]
@@ -38,7 +41,7 @@ def sevenscenes_frames(folder: Path, n_frames: int) -> tuple[pa.Table, F64]:
         "fx": [k[0, 0]] * n_frames, "fy": [k[1, 1]] * n_frames,
         "cx": [k[0, 2]] * n_frames, "cy": [k[1, 2]] * n_frames,
         "rgb_format": ["jpeg"] * n_frames, "rgb": rgb,
-        "depth_stamp_ns": stamps, "depth_png": depth,
+        "depth_stamp_ns": stamps, "depth_mm": depth,
         "odom_pose": [None] * n_frames, "odom_source": [None] * n_frames,
         "blur_score": [None] * n_frames, "fingerprint": ["bench"] * n_frames,
     }

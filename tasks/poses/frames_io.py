@@ -9,6 +9,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from tasks.frame_codec import decode_depth_mm
 from tasks.poses.config import PoseError
 
 F64 = NDArray[np.float64]
@@ -60,14 +61,14 @@ def camera_intrinsics(frames: pa.Table) -> Pinhole:
     return Pinhole(int(w), int(h), float(fx), float(fy), float(cx), float(cy))
 
 
-def decode_depth(data: bytes | None) -> U16 | None:
+def decode_depth(data: bytes | None, cam: Pinhole) -> U16 | None:
     """uint16 millimetres, or None when the frame has no (readable) depth."""
     if data is None:
         return None
-    depth = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-    if depth is None or depth.dtype != np.uint16 or depth.ndim != 2:
+    try:
+        return decode_depth_mm(data, (cam.height, cam.width))
+    except ValueError:
         return None
-    return np.asarray(depth, dtype=np.uint16)
 
 
 def resize_rgbd(rgb: U8, depth: U16, size: tuple[int, int]) -> tuple[U8, U16]:

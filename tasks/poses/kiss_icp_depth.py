@@ -28,9 +28,9 @@ def track_depth_kiss(frames: pa.Table, config: PoseConfig, progress: bool) -> tu
     n = frames.num_rows
     poses = np.tile(np.eye(4), (n, 1, 1))
     failed = 0
-    column = frames.column("depth_png").to_pylist()
+    column = frames.column("depth_mm").to_pylist()
     for i, data in enumerate(tqdm(column, desc="kiss-icp depth", disable=not progress)):
-        depth = decode_depth(data)
+        depth = decode_depth(data, cam)
         points = back_project(depth, cam, config.depth_stride) if depth is not None else None
         if points is None or len(points) < MIN_POINTS:
             kiss.last_pose = kiss.last_pose @ kiss.last_delta

@@ -34,10 +34,11 @@ _METHODS = {
 def _rgbd_images(frames: pa.Table, cam: Pinhole) -> Iterator[RGBDImage | None]:
     """Open3D RGBD images at the tracking resolution; None for frames without usable images."""
     size = (cam.width, cam.height)
+    full = camera_intrinsics(frames)
     for rgb_bytes, depth_bytes in zip(
-        frames.column("rgb").to_pylist(), frames.column("depth_png").to_pylist(), strict=True
+        frames.column("rgb").to_pylist(), frames.column("depth_mm").to_pylist(), strict=True
     ):
-        depth = decode_depth(depth_bytes)
+        depth = decode_depth(depth_bytes, full)
         try:
             rgb = decode_rgb(rgb_bytes)
         except ValueError:

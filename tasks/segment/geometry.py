@@ -32,16 +32,22 @@ def prepare_frame(
     rgb: NDArray[np.uint8], depth_m: NDArray[np.float32], intrinsics: Intrinsics,
     config: SegmentConfig,
 ) -> WorkingFrame:
-    if rgb.shape[:2] != depth_m.shape:
-        raise ValueError(f"rgb {rgb.shape[:2]} and depth {depth_m.shape} differ in size")
+    """``rgb`` is at the depth's size, or already reduced to about 1/downscale of it (a reduced
+    JPEG decode: see iter_frames)."""
     s = config.downscale
     h, w = depth_m.shape[0] // s, depth_m.shape[1] // s
+    reduced = s > 1 and rgb.shape[:2] == (-(-depth_m.shape[0] // s), -(-depth_m.shape[1] // s))
+    if rgb.shape[:2] != depth_m.shape and not reduced:
+        raise ValueError(f"rgb {rgb.shape[:2]} and depth {depth_m.shape} differ in size")
     offset = s // 2
     # Sampling keeps depth values real; averaging would invent depths across object borders.
     depth = np.ascontiguousarray(depth_m[offset::s, offset::s][:h, :w], dtype=np.float32)
     valid = (depth >= config.min_depth_m) & (depth <= config.max_depth_m)
     depth = np.where(valid, depth, np.float32(0))
-    small = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA) if s > 1 else rgb
+    if reduced or s == 1:
+        small = np.ascontiguousarray(rgb[:h, :w])
+    else:
+        small = np.asarray(cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA), dtype=np.uint8)
     lab = cv2.cvtColor(small, cv2.COLOR_RGB2LAB).astype(np.float32)
 
     fx, fy, cx, cy = intrinsics

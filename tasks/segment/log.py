@@ -41,7 +41,9 @@ def segment_log(
         pose = frame.camera_to_world if cfg.world_z_up else None
         return frame.frame_idx, segmenter(frame.rgb, frame.depth_m, frame.intrinsics, pose)
 
-    stream = iter_frames(frames, poses, rgb_override=rgb_override)
+    # The geometric method works at 1/downscale: decoding the colour image there is cheaper.
+    reduce = cfg.downscale if cfg.method == "geometric" and cfg.downscale in (2, 4, 8) else 1
+    stream = iter_frames(frames, poses, rgb_override=rgb_override, rgb_reduce=reduce)
     rows: list[tuple[int, int, bytes]] = []
     with ThreadPoolExecutor(max_workers=threads) as pool:
         for idx, labels in tqdm(

@@ -290,8 +290,8 @@ def test_zero_and_nan_depth_frames_are_kept_through_the_pipeline(
     values = {"env_id": "home", "log_id": "log"}
     frames = read_partition(tmp_path / "wh", "frames", values).sort_by("frame_idx")
     assert frames.num_rows == 10
-    for i, png in enumerate(frames["depth_png"].to_pylist()):  # NaN is stored as "no reading"
-        depthless = not decode_depth_m(png, (480, 640)).any()
+    for i, data in enumerate(frames["depth_mm"].to_pylist()):  # NaN is stored as "no reading"
+        depthless = not decode_depth_m(data, (480, 640)).any()
         assert depthless == (i in (*ZERO_DEPTH, NAN_DEPTH)), i
     poses = read_partition(tmp_path / "wh", "poses", values)
     assert poses.num_rows == 10

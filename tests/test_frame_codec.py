@@ -1,0 +1,58 @@
+"""The frames table's depth encoding: exact round trip, clear errors for payloads that misfit."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from tasks.frame_codec import decode_depth_m, decode_depth_mm, decode_rgb, encode_depth_mm
+
+
+def test_depth_round_trips_every_value() -> None:
+    rng = np.random.default_rng(0)
+    mm = rng.integers(0, 65536, (48, 64), dtype=np.uint16)
+    mm[0, 0], mm[0, 1] = 0, 65535
+    back = decode_depth_mm(encode_depth_mm(mm), (48, 64))
+    assert back.dtype == np.uint16 and np.array_equal(back, mm)
+    metres = decode_depth_m(encode_depth_mm(mm), (48, 64))
+    assert metres.dtype == np.float32
+    np.testing.assert_allclose(metres, mm.astype(np.float32) * 1e-3, rtol=1e-7)
+
+
+def test_smooth_depth_compresses() -> None:
+    rows = np.linspace(500, 4000, 480, dtype=np.float64)[:, None] * np.ones((1, 640))
+    assert len(encode_depth_mm(rows.astype(np.uint16))) < 480 * 640 * 2 / 4
+
+
+def test_missing_depth_reads_as_no_reading() -> None:
+    assert not decode_depth_m(None, (4, 5)).any()
+
+
+def test_payload_of_another_size_is_refused() -> None:
+    data = encode_depth_mm(np.ones((10, 10), np.uint16))
+    with pytest.raises(ValueError, match="depth payload is 10x10, the frame 20x20"):
+        decode_depth_mm(data, (20, 20))
+    with pytest.raises(ValueError, match="undecodable depth payload"):
+        decode_depth_mm(data[:8] + b"not zstd", (10, 10))
+    with pytest.raises(ValueError, match="undecodable depth payload"):
+        decode_depth_mm(data[:-3], (10, 10))
+
+
+def test_only_uint16_images_are_encoded() -> None:
+    with pytest.raises(ValueError, match="uint16"):
+        encode_depth_mm(np.ones((4, 4), np.float32))  # type: ignore[arg-type]
+
+
+def test_reduced_colour_decode_is_a_smaller_image_of_the_same_scene() -> None:
+    rng = np.random.default_rng(1)
+    small = rng.integers(0, 256, (31, 41, 3), dtype=np.uint8)
+    rgb = cv2.resize(small, (321, 241), interpolation=cv2.INTER_CUBIC)  # smooth, odd-sized
+    jpeg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+    full = decode_rgb(jpeg)
+    half = decode_rgb(jpeg, reduce=2)
+    assert full.shape == (241, 321, 3) and half.shape == (121, 161, 3)
+    area = cv2.resize(full[:240, :320], (160, 120), interpolation=cv2.INTER_AREA)
+    assert np.abs(half[:120, :160].astype(int) - area.astype(int)).mean() < 3
+    with pytest.raises(ValueError, match="reduce"):
+        decode_rgb(jpeg, reduce=3)
