@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pyarrow as pa
 
 from tasks.crops import CropBox, boxes_from_mask, crop_score, encode_jpeg, select_best, square_crop
+from tasks.crops.contact_sheet import LABEL_PX, contact_sheet
 
 
 def test_boxes_follow_the_mask_and_apply_the_goat_rule() -> None:
@@ -83,3 +85,26 @@ def test_boxes_from_a_block_mask_equal_those_of_the_full_mask() -> None:
     expected = boxes_from_mask(full, 15, 1000)
     assert expected, "the random scene should produce some boxes"
     assert boxes_from_block_mask(small, 2, 640, 480, 15, 1000) == expected
+
+
+def test_contact_sheet_has_a_row_per_instance_most_crops_first() -> None:
+    colours = {7: (0, 0, 255), 3: (0, 255, 0), 5: (255, 0, 0)}  # BGR
+    counts = {7: 2, 3: 5, 5: 1}
+    rows: dict[str, list[object]] = {"instance_id": [], "visible_px": [], "blur_score": [],
+                                      "jpeg": []}
+    for inst, n in counts.items():
+        for k in range(n):
+            tile = np.full((40, 40, 3), colours[inst], np.uint8)
+            rows["instance_id"].append(inst)
+            rows["visible_px"].append(1000 + k)
+            rows["blur_score"].append(800.0)
+            rows["jpeg"].append(cv2.imencode(".jpg", tile)[1].tobytes())
+    sheet = cv2.imdecode(np.frombuffer(contact_sheet(pa.table(rows), per_instance=4, thumb_px=50),
+                                       np.uint8), cv2.IMREAD_COLOR)
+    assert sheet.shape == (30 + 3 * 50, LABEL_PX + 4 * 50, 3)
+    for row, inst in enumerate((3, 7, 5)):  # 5, 2 and 1 crops
+        y = 30 + row * 50 + 25
+        first = sheet[y, LABEL_PX + 25].astype(int)
+        assert np.abs(first - colours[inst]).max() < 40, (inst, first)
+        if counts[inst] < 4:
+            assert (sheet[y, LABEL_PX + counts[inst] * 50 + 25] > 240).all()  # blank after them

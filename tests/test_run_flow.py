@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import pytest
 from conftest import require_data
 
@@ -37,6 +38,9 @@ def test_run_caches_every_stage_and_reruns_only_downstream_of_a_change(
     assert not any(_cached(first).values())
     crops = first["logs"]["kitchen"]["crops"]["rows"]
     assert crops > 0 and first["maps"]["kitchen"]["instances"] > 0
+    sheet = cv2.imread(str(tmp_path / "reports" / "kitchen" / "crops-kitchen.jpg"))
+    n_instances = first["logs"]["kitchen"]["crops"]["instances_with_crops"]
+    assert sheet is not None and sheet.shape[0] == 30 + 96 * n_instances  # a row per instance
 
     again = run_flow(warehouse=tmp_path, logs=[kitchen_log], progress=False)
     assert all(_cached(again).values())

@@ -8,13 +8,14 @@ import pyarrow as pa
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
+from tasks.crops.contact_sheet import contact_sheet, contact_sheet_file
 from tasks.crops.log import CropConfig, crops_for_log
 from tasks.logs.manifest import LogEntry
 from tasks.mapping.config import MapConfig
 from tasks.mapping.persist import load_map
 from tasks.segment.task import deblurred_rgb
 from tasks.stage_specs import CROPS
-from tasks.warehouse.location import WarehouseRoot
+from tasks.warehouse.location import WarehouseRoot, write_bytes_atomic
 from tasks.warehouse.stages import StageKey, run_stage
 from tasks.warehouse.store import read_partition
 
@@ -54,7 +55,13 @@ def crops_task(
             progress=progress,
         )
         n_inst = len(set(table["instance_id"].to_pylist()))
-        return {"crops": table}, {"crops": table.num_rows, "instances_with_crops": n_inst}
+        # Written before the crops table, so a crops run that is cached has its sheet too.
+        sheet = contact_sheet_file(warehouse, entry.env_id, entry.log_id)
+        title = f"{entry.env_id}/{entry.log_id}, {map_version}: {table.num_rows} crops"
+        write_bytes_atomic(sheet, contact_sheet(table, title=f"{title}, {n_inst} instances"))
+        return {"crops": table}, {
+            "crops": table.num_rows, "instances_with_crops": n_inst, "contact_sheet": str(sheet),
+        }
 
     outcome = run_stage(
         warehouse,
