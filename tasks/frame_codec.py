@@ -20,8 +20,6 @@ F64 = NDArray[np.float64]
 Intrinsics = tuple[float, float, float, float]
 _ZSTD = pa.Codec("zstd", compression_level=1)
 _DEPTH_HEADER = struct.Struct("<II")
-
-
 _REDUCED = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
             8: cv2.IMREAD_REDUCED_COLOR_8}
 
@@ -55,7 +53,7 @@ def encode_depth_mm(mm: NDArray[np.uint16]) -> bytes:
     if mm.ndim != 2 or mm.dtype != np.uint16:
         raise ValueError(f"depth must be a 2-D uint16 array, got {mm.dtype} {mm.shape}")
     raw = np.ascontiguousarray(mm, dtype="<u2").tobytes()
-    return struct.pack("<II", *mm.shape) + bytes(_ZSTD.compress(raw, asbytes=True))
+    return _DEPTH_HEADER.pack(*mm.shape) + bytes(_ZSTD.compress(raw, asbytes=True))
 
 
 def decode_depth_mm(data: bytes, shape: tuple[int, int]) -> NDArray[np.uint16]:
