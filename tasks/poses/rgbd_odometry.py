@@ -31,10 +31,10 @@ _METHODS = {
 }
 
 
-def _rgbd_images(frames: pa.Table, cam: Pinhole) -> Iterator[RGBDImage | None]:
-    """Open3D RGBD images at the tracking resolution; None for frames without usable images."""
+def _rgbd_images(frames: pa.Table, full: Pinhole, cam: Pinhole) -> Iterator[RGBDImage | None]:
+    """Open3D RGBD images at the tracking resolution ``cam`` (frames are stored at ``full``);
+    None for frames without usable images."""
     size = (cam.width, cam.height)
-    full = camera_intrinsics(frames)
     for rgb_bytes, depth_bytes in zip(
         frames.column("rgb").to_pylist(), frames.column("depth_mm").to_pylist(), strict=True
     ):
@@ -70,7 +70,8 @@ def track_rgbd(frames: pa.Table, config: PoseConfig, progress: bool) -> tuple[F6
     step (exception, low fitness, implausible jump, no depth) keeps the guess and makes the frame
     (when it has images) the next keyframe, so one bad match does not poison the following ones.
     """
-    cam = camera_intrinsics(frames).scaled(config.rgbd_image_scale)
+    full = camera_intrinsics(frames)
+    cam = full.scaled(config.rgbd_image_scale)
     intrinsic = o3d.core.Tensor.from_numpy(cam.matrix())
     criteria = [Criteria(n) for n in config.rgbd_iterations]
     method = _METHODS[config.rgbd_method]
@@ -80,7 +81,9 @@ def track_rgbd(frames: pa.Table, config: PoseConfig, progress: bool) -> tuple[F6
     keyframe: RGBDImage | None = None
     world_t_key = np.eye(4)
     failed = 0
-    images = tqdm(_rgbd_images(frames, cam), total=n, desc="rgbd odometry", disable=not progress)
+    images = tqdm(
+        _rgbd_images(frames, full, cam), total=n, desc="rgbd odometry", disable=not progress
+    )
     with _open3d_threads(config.threads):
         for i, image in enumerate(images):
             if i == 0:
