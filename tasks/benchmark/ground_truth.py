@@ -79,9 +79,18 @@ class WorldTruth:
                 for r in csv.DictReader(fh)
             }
 
+    @cached_property
+    def _points(self) -> dict[int, NDArray[np.float64]]:
+        return {}
+
     def points(self, object_id: int) -> NDArray[np.float64]:
-        o = next(o for o in self.objects if int(o["id"]) == object_id)
-        return read_ply_points(self.root / o["points"]).astype(np.float64)
+        """The object's surface samples (read once: bench map matches the map three ways)."""
+        if object_id not in self._points:
+            o = next(o for o in self.objects if int(o["id"]) == object_id)
+            pts = read_ply_points(self.root / o["points"]).astype(np.float64)
+            pts.flags.writeable = False
+            self._points[object_id] = pts
+        return self._points[object_id]
 
     def voxels(
         self,

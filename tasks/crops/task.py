@@ -57,8 +57,9 @@ def crops_task(
         n_inst = len(set(table["instance_id"].to_pylist()))
         # Written before the crops table, so a crops run that is cached has its sheet too.
         sheet = contact_sheet_file(warehouse, entry.env_id, entry.log_id)
-        title = f"{entry.env_id}/{entry.log_id}, {map_version}: {table.num_rows} crops"
-        write_bytes_atomic(sheet, contact_sheet(table, title=f"{title}, {n_inst} instances"))
+        title = (f"{entry.env_id}/{entry.log_id}, {map_version}: {table.num_rows} crops, "
+                 f"{n_inst} instances")
+        write_bytes_atomic(sheet, contact_sheet(table, title=title))
         return {"crops": table}, {
             "crops": table.num_rows, "instances_with_crops": n_inst, "contact_sheet": str(sheet),
         }
