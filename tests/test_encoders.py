@@ -5,15 +5,17 @@ from __future__ import annotations
 from collections.abc import Iterator
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import torch
 from torch import nn
 
-from tasks.encoders import CheckpointError, build_encoder, embed_images, preprocess
+from tasks.encoders import CheckpointError, build_encoder, embed_images, embed_photos, preprocess
 from tasks.encoders.build import lite0_weights_path
 from tasks.encoders.checkpoints import load_strict, read_state_dict, split_checkpoint
 from tasks.encoders.efficientnet_lite import EfficientNetLite0
+from tasks.encoders.embed import centre_square
 from tasks.encoders.resnet import ResNet
 from tasks.train import heads
 
@@ -67,6 +69,34 @@ def test_embeddings_are_finite_and_unit_norm() -> None:
     assert emb.shape == (5, 1280) and emb.dtype == np.float32
     assert np.isfinite(emb).all()
     np.testing.assert_allclose(np.linalg.norm(emb, axis=1), 1.0, atol=1e-5)
+
+
+def test_centre_square_takes_the_middle_of_the_short_side() -> None:
+    image = np.arange(6 * 10 * 3, dtype=np.uint8).reshape(6, 10, 3)
+    half = centre_square(image, 0.5)
+    assert half.shape == (3, 3, 3)
+    np.testing.assert_array_equal(half, image[1:4, 3:6])
+    assert centre_square(image, 1.0).shape == (6, 6, 3)
+
+
+def test_photo_embedding_is_closer_to_a_tight_crop_of_its_centred_object() -> None:
+    """A photo holding an object in its middle with clutter around it, as a phone takes it,
+    against a tight crop of the object, as the robot cuts it."""
+    yy, xx = np.mgrid[0:96, 0:96]
+    obj = np.where(((yy // 16 + xx // 16) % 2 == 0)[..., None], [220, 30, 30], [240, 220, 40])
+    obj[(yy - 48) ** 2 + (xx - 48) ** 2 < 20**2] = [30, 160, 60]
+    obj = obj.astype(np.uint8)
+    coarse = np.random.default_rng(3).integers(60, 200, (12, 16, 3), dtype=np.uint8)
+    photo = cv2.resize(coarse, (640, 480), interpolation=cv2.INTER_CUBIC)
+    photo[192:288, 272:368] = obj
+    encoder = build_encoder("efficientnet_lite0")
+    crop = embed_images(encoder, [obj], size=96)[0]
+    whole = embed_images(encoder, [photo], size=96)[0]
+    multi = embed_photos(encoder, [photo], size=96)
+    np.testing.assert_allclose(np.linalg.norm(multi, axis=1), 1.0, atol=1e-5)
+    assert float(multi[0] @ crop) > float(whole @ crop) + 0.01
+    single = embed_photos(encoder, [photo], size=96, scales=(1.0,))
+    np.testing.assert_allclose(single[0], whole, atol=1e-6)
 
 
 def test_preprocess_geometry_and_range() -> None:

@@ -23,7 +23,9 @@ import pyarrow.compute as pc
 import pytest
 from numpy.typing import NDArray
 
-from tasks.encoders.versions import PRETRAINED
+from tasks.encoders import build_encoder, embed_images, embed_photos
+from tasks.encoders.versions import PRETRAINED, PRETRAINED_SIZE
+from tasks.frame_codec import decode_rgb
 from tasks.locate import calibrate_threshold, calibration_path, load_calibration, locate_photo
 from tasks.locate.calibration import calibration_fingerprint
 from tasks.locate.context import LocateContext, resolve_model_version
@@ -210,7 +212,12 @@ def test_photo_of_a_crop_source_finds_its_instance_and_a_free_goal(
 
     assert (result.in_map, result.instance_id, result.top[0].instance_id) == (True, 2, 2)
     assert result.top[0].object_name == "square"
-    assert result.top[0].score > 0.99 > result.top[1].score
+    # The query is embedded as a photo (centre squares), so even its own crop is no exact match.
+    encoder = build_encoder("efficientnet_lite0")
+    as_photo = embed_photos(encoder, [load_photo(photo).rgb], size=PRETRAINED_SIZE)[0]
+    as_crop = embed_images(encoder, [decode_rgb(built.crop_jpegs["c2-0"])], size=PRETRAINED_SIZE)
+    assert result.top[0].score >= float(as_photo @ as_crop[0]) - 1e-5
+    assert result.top[0].score > result.top[1].score + 0.05
     assert [c.score for c in result.top] == sorted((c.score for c in result.top), reverse=True)
     assert len(result.top) == len(INSTANCES)  # fewer instances than top_k
     assert (result.model_version, result.map_version) == (PRETRAINED, MAP_VERSION)
@@ -310,8 +317,9 @@ def test_calibration_is_stored_reused_and_redone_when_photos_change(
     added = photos_table(scan_photo_folder(extra), ENV, "", 1).table
     merge_photos(warehouse, ENV, added)
     after_ctx = LocateContext(warehouse, ENV, PRETRAINED, "none")
+    new_photo = load_photo(extra / "query" / "circle" / "new.png").rgb
     write_embeddings(warehouse, ["photo"], added["photo_id"].to_pylist(),
-                     after_ctx.embed([load_photo(extra / "query" / "circle" / "new.png").rgb]))
+                     after_ctx.embed_photos([new_photo]))
     assert calibration_fingerprint(after_ctx, cal.seed) != before
     assert locate_photo(warehouse, ENV, photo).embeddings == "stored"
     redone = load_calibration(path)

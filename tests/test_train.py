@@ -164,8 +164,11 @@ def test_feature_cache_size_is_reported(tiny_runs: tuple[TrainResult, TrainResul
     if result.config.feature_cache == "off":
         assert result.feature_cache_bytes == 0
     else:
-        # 9 images x 4 copies of Lite0's block-10 output (112 ch, 1/16 of 32 px), float16
-        assert result.feature_cache_bytes == 9 * 4 * 112 * 2 * 2 * 2
+        # 6 crops and 3 photos at each photo scale, x 4 copies of Lite0's block-10 output
+        # (112 ch, 1/16 of 32 px), float16
+        images = 6 + 3 * len(result.config.photo_scales)
+        assert images == 15
+        assert result.feature_cache_bytes == images * 4 * 112 * 2 * 2 * 2
         assert result.feature_cache_s > 0
 
 

@@ -34,3 +34,41 @@ def embed_images(
             feats = F.normalize(encoder(batch).float(), dim=1)
             out[start : start + len(batch)] = feats.cpu().numpy()
     return out
+
+
+#: Centre squares a photo is embedded at, as fractions of its short side (1.0: the whole photo).
+PHOTO_SCALES = (1.0, 2**-0.5, 0.5)
+
+
+def centre_square(image: Image, fraction: float) -> Image:
+    """The centred square whose side is `fraction` of the image's short side."""
+    h, w = image.shape[:2]
+    side = max(1, round(min(h, w) * fraction))
+    top, left = (h - side) // 2, (w - side) // 2
+    return np.ascontiguousarray(image[top : top + side, left : left + side])
+
+
+def photo_view(photo: Image, fraction: float) -> Image:
+    """The whole photo at 1.0, else its centre square of that fraction of the short side."""
+    return photo if fraction == 1.0 else centre_square(photo, fraction)
+
+
+def embed_photos(
+    encoder: Encoder,
+    photos: list[Image],
+    size: int = 224,
+    scales: tuple[float, ...] = PHOTO_SCALES,
+    device: torch.device | None = None,
+    progress: bool = False,
+) -> NDArray[np.float32]:
+    """Unit rows: the normalised mean of a photo's embeddings at centre squares of `scales`.
+
+    A phone photo frames its object in the middle with the room around it, where a robot crop
+    is a tight box; the smaller squares bring the object's scale closer to a crop's. Scales
+    1, 1/sqrt(2), 1/2 are the usual multi-scale set of CNN image retrieval."""
+    total = np.zeros((len(photos), encoder.feature_dim), dtype=np.float32)
+    for fraction in scales:
+        views = [photo_view(p, fraction) for p in photos]
+        total += embed_images(encoder, views, size=size, device=device, progress=progress)
+    norms = np.linalg.norm(total, axis=1, keepdims=True)
+    return np.asarray(total / np.maximum(norms, 1e-12), dtype=np.float32)

@@ -10,7 +10,7 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from tasks.datasets import load_env_data
-from tasks.encoders.embed import embed_images
+from tasks.encoders.embed import embed_images, embed_photos
 from tasks.encoders.versions import encoder_for
 from tasks.frame_codec import decode_rgb
 from tasks.stage_specs import EMBED
@@ -34,7 +34,13 @@ def embed_task(
     def compute(fp: str) -> tuple[dict[str, pa.Table], dict[str, Any]]:
         crops = [decode_rgb(b) for b in data.crops["jpeg"].to_pylist()]
         photos = [decode_rgb(b) for b in data.photo_jpegs(data.photos["photo_id"].to_pylist())]
-        vecs = embed_images(encoder.load(), crops + photos, size=encoder.size, progress=progress)
+        model = encoder.load()
+        vecs = np.concatenate(
+            [
+                embed_images(model, crops, size=encoder.size, progress=progress),
+                embed_photos(model, photos, size=encoder.size, progress=progress),
+            ]
+        )
         ids = data.crops["crop_id"].to_pylist() + data.photos["photo_id"].to_pylist()
         n = len(ids)
         flat = pa.array(np.ascontiguousarray(vecs).reshape(-1), pa.float32())

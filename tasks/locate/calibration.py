@@ -156,7 +156,7 @@ def _calibrate(ctx: LocateContext, seed: int) -> Calibration:
     queries, truth = queries.filter(scorable), truth[scorable]
     ids = queries["photo_id"].to_pylist()
     names = queries["object_name"].to_pylist()
-    sim = ctx.vectors(ids, lambda: ctx.data.photo_jpegs(ids)) @ ctx.crop_vectors.T
+    sim = ctx.vectors(ids, lambda: ctx.data.photo_jpegs(ids), photos=True) @ ctx.crop_vectors.T
     split = split_scores(sim, ctx.crop_instances, truth, calibration_half(ids, names, seed))
     rates = decision_rates(split.test_present, split.test_absent, split.threshold)
     return Calibration(

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from tasks.datasets import EnvData, load_env_data
 from tasks.encoders.base import Encoder
-from tasks.encoders.embed import embed_images
+from tasks.encoders.embed import embed_images, embed_photos
 from tasks.encoders.preprocess import Image
 from tasks.encoders.versions import PRETRAINED, encoder_for, read_embeddings
 from tasks.frame_codec import decode_rgb
@@ -76,12 +76,14 @@ class LocateContext:
         except FileNotFoundError:
             return {}
 
-    def embed(self, images: list[Image]) -> F32:
-        return embed_images(self.encoder, images, size=self.size)
+    def embed_photos(self, photos: list[Image]) -> F32:
+        return embed_photos(self.encoder, photos, size=self.size)
 
-    def vectors(self, ids: list[str], jpegs: Callable[[], list[bytes]]) -> F32:
-        """Unit vectors of crops or photos: the stored ones, or all computed from the JPEGs
-        (fetched only then)."""
+    def vectors(
+        self, ids: list[str], jpegs: Callable[[], list[bytes]], photos: bool = False
+    ) -> F32:
+        """Unit vectors of crops or (`photos`) photos: the stored ones, or all computed from the
+        JPEGs (fetched only then)."""
         if ids and all(i in self._stored for i in ids):
             return np.stack([self._stored[i] for i in ids]).astype(np.float32)
         if self.embeddings_source == "stored":
@@ -89,7 +91,10 @@ class LocateContext:
                         "`bridgenav embed --model %s` stores them", self.model_version,
                         self.data.map_version, self.model_version)
         self.embeddings_source = "computed"
-        return self.embed([decode_rgb(b) for b in jpegs()])
+        images = [decode_rgb(b) for b in jpegs()]
+        if photos:
+            return self.embed_photos(images)
+        return embed_images(self.encoder, images, size=self.size)
 
     @cached_property
     def crop_vectors(self) -> F32:

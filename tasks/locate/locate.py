@@ -83,7 +83,8 @@ def locate_photo(warehouse: WarehouseRoot, env_id: str, photo: Path,
     loaded = load_photo(photo)
     ctx = LocateContext(warehouse, env_id, model_version, deblur)
     threshold = calibration_for(ctx).threshold
-    scores = instance_scores(ctx.embed([loaded.rgb]) @ ctx.crop_vectors.T, ctx.crop_instances)
+    query = ctx.embed_photos([loaded.rgb])
+    scores = instance_scores(query @ ctx.crop_vectors.T, ctx.crop_instances)
     names = _linked_names(ctx.data.links)
     top = [Candidate(i, s, names.get(i))
            for i, s in ranked(scores.instance_ids, scores.scores[0], top_k)]

@@ -19,7 +19,7 @@ from tasks.benchmark.ground_truth import (
 )
 from tasks.datasets import current_map_version
 from tasks.encoders.build import build_encoder
-from tasks.encoders.embed import embed_images
+from tasks.encoders.embed import embed_images, embed_photos
 from tasks.encoders.versions import PRETRAINED_SIZE
 from tasks.frame_codec import decode_rgb
 from tasks.photos.carry import carried_manual_links
@@ -63,11 +63,14 @@ def retrieval_links(
     encoder = build_encoder("efficientnet_lite0")
     imgs = [decode_rgb(b) for b in photos["image_jpeg"].to_pylist()]
     crop_imgs = [decode_rgb(b) for b in crops["jpeg"].to_pylist()]
-    vecs = embed_images(encoder, imgs + crop_imgs, size=PRETRAINED_SIZE)
+    photo_vecs = embed_photos(encoder, imgs, size=PRETRAINED_SIZE)
+    crop_vecs = embed_images(encoder, crop_imgs, size=PRETRAINED_SIZE)
     names = photos["object_name"].to_pylist()
-    per_object = {n: vecs[[i for i, m in enumerate(names) if m == n]] for n in sorted(set(names))}
+    per_object = {
+        n: photo_vecs[[i for i, m in enumerate(names) if m == n]] for n in sorted(set(names))
+    }
     linked = link_by_retrieval(
-        per_object, vecs[len(imgs) :], np.asarray(crops["instance_id"].to_numpy()), margin
+        per_object, crop_vecs, np.asarray(crops["instance_id"].to_numpy()), margin
     )
     return linked.links, linked.unlinked
 

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from tasks.encoders import BackboneName
+from tasks.encoders import PHOTO_SCALES, BackboneName
 from tasks.encoders.preprocess import EVAL_RESIZE_RATIO
 
 Method = Literal["simview", "crossia", "crossia_dann"]
 FeatureCache = Literal["auto", "off", "augmented"]
+Fraction = Annotated[float, Field(gt=0, le=1)]
 
 LR_REFERENCE_BATCH = 32
 
@@ -54,7 +55,7 @@ class TrainConfig(BaseModel):
         default=None, description="None: wheel ImageNet weights (Lite0) / random init (ResNet)"
     )
     input_size: int = Field(
-        default=128, ge=32, description="train-time square side; embeddings use eval_size"
+        default=192, ge=32, description="train-time square side; embeddings use eval_size"
     )
     epochs: int = Field(default=8, ge=1)
     batch_size: int = Field(default=32, ge=2)
@@ -67,6 +68,12 @@ class TrainConfig(BaseModel):
         ge=0,
         le=1,
         description="chance an anchor whose instance has photos gets a photo",
+    )
+    photo_scales: tuple[Fraction, ...] = Field(
+        default=PHOTO_SCALES,
+        min_length=1,
+        description="each training photo is also used at its centre squares of these fractions "
+        "of the short side, the views retrieval embeds photos at; (1.0,): whole photos only",
     )
     augment: AugmentConfig = AugmentConfig()
     dann: DannConfig = DannConfig()
@@ -125,4 +132,5 @@ class TrainConfig(BaseModel):
             seed=seed,
             amp="auto",
             feature_cache="off",
+            photo_scales=(1.0,),
         )

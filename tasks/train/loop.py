@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from tasks.encoders import Encoder, build_encoder
 from tasks.encoders.checkpoints import CheckpointParts, read_state_dict, split_checkpoint
+from tasks.encoders.embed import photo_view
 from tasks.encoders.preprocess import resize_batch
 from tasks.torch_runtime import device as default_device
 from tasks.torch_runtime import seed_everything, tune_malloc
@@ -222,11 +223,19 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
         class_ids = data.class_ids()
         index = {c: i for i, c in enumerate(class_ids)}
         use_photos = config.method != "simview"
-        photos = data.photos if use_photos else []
-        crop_labels = torch.tensor([index[c] for c in data.crop_instances], dtype=torch.long)
-        photo_labels = torch.tensor(
-            [index[data.photo_instances[i]] for i in range(len(photos))], dtype=torch.long
+        # Each photo at every scale that retrieval embeds photos at (embed_photos).
+        views = (
+            [
+                (photo_view(p, f), i)
+                for p, i in zip(data.photos, data.photo_instances, strict=True)
+                for f in config.photo_scales
+            ]
+            if use_photos
+            else []
         )
+        photos = [p for p, _ in views]
+        crop_labels = torch.tensor([index[c] for c in data.crop_instances], dtype=torch.long)
+        photo_labels = torch.tensor([index[i] for _, i in views], dtype=torch.long)
         pool = resize_batch(data.crops + photos, config.input_size, train=True)
         n_crops = len(data.crops)
 
