@@ -104,6 +104,22 @@ def test_tabletop_objects_become_one_segment_each(tabletop: Tabletop, use_pose: 
     assert (labels[plane] == 0).mean() > 0.98
 
 
+def test_objects_stay_whole_with_holes_in_their_depth(tabletop: Tabletop) -> None:
+    """Far or dark objects lose depth readings in scattered pixels; a hole is no boundary, so
+    each object still comes out as one segment covering most of its readings (0.74-0.84 here;
+    when the pixels next to a hole counted as boundaries, 0.18-0.62 in up to 20 pieces)."""
+    rng = np.random.default_rng(1)
+    depth = np.where(rng.random(SHAPE) < 0.2, 0.0, tabletop.depth).astype(np.float32)
+    labels = segment_frame(
+        tabletop.rgb, depth, INTRINSICS, SegmentConfig(), tabletop.camera_to_world
+    )
+    for obj in range(1, tabletop.object_count + 1):
+        seen = (tabletop.objects == obj) & (depth > 0)
+        counts = np.bincount(labels[seen])
+        counts[0] = 0
+        assert counts.max() / seen.sum() >= 0.7, f"object {obj}: {counts.max() / seen.sum():.2f}"
+
+
 def _sevenscenes_frame(index: int) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
     root = require_data("sevenscenes-redkitchen")
     bgr = cv2.imread(str(root / f"frame-{index:06d}.color.jpg"))

@@ -32,17 +32,29 @@ def segment_geometry(frame: WorkingFrame, up: F32, config: SegmentConfig) -> Geo
     cuts = {"depth": edges.depth, "geometric": edges.geometric, "any": edges.any}[
         config.raised_edges
     ]
-    raised_count, raised, raised_stats = _components(frame.valid & ~on_support & ~cuts)
+    raised_count, raised = _components(frame.valid & ~on_support & ~cuts)
     flat_mask = _off_colour(frame, up, supports, support_count, config) & ~edges.geometric
-    flat_count, flat, flat_stats = _components(flat_mask)
+    flat_count, flat = _components(flat_mask)
     clusters = np.where(flat > 0, flat + raised_count, raised).astype(np.int32)
-    count = raised_count + flat_count
-    stats = np.concatenate([raised_stats, flat_stats[1:]])
+    labels, too_big = _sized(frame, clusters, raised_count + flat_count, ~on_support, config)
 
-    area = stats[:, cv2.CC_STAT_AREA]
-    longer_side = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
-    thickness = area / np.maximum(longer_side, 1)
+    structure = (on_support & (labels == 0)) | too_big[clusters]
+    return GeometricSegments(_relabel(labels), structure)
+
+
+def _sized(
+    frame: WorkingFrame, clusters: Labels, count: int, grow_into: Mask, config: SegmentConfig
+) -> tuple[Labels, NDArray[np.bool_]]:
+    """The object-sized clusters, grown back over their cut boundary (inside ``grow_into``),
+    and per cluster id whether it is too big to be an object.
+
+    Pixel area and thickness are measured after growing: on a small or far object the cut ring
+    is a large share of its pixels. The 3D extent is measured before, as the ring also holds
+    pixels from across a depth step, which would stretch it to the surface behind."""
     extent = label_extents(clusters, count, frame)
+    clusters = _grow(clusters, frame.valid & grow_into)
+    area, longer_side = _areas_and_sides(clusters, count)
+    thickness = area / np.maximum(longer_side, 1)
     too_big = (area > config.max_segment_area_fraction * clusters.size) | (
         extent > config.max_object_size_m
     )
@@ -53,18 +65,28 @@ def segment_geometry(frame: WorkingFrame, up: F32, config: SegmentConfig) -> Geo
         & ~too_big
     )
     keep[0] = too_big[0] = False
-
-    labels = np.where(keep[clusters], clusters, 0).astype(np.int32)
-    structure = (on_support & (labels == 0)) | too_big[clusters]
-    labels = _grow(labels, frame.valid & ~structure)
-    return GeometricSegments(_relabel(labels), structure)
+    return np.where(keep[clusters], clusters, 0).astype(np.int32), too_big
 
 
-def _components(mask: Mask) -> tuple[int, Labels, NDArray[np.int32]]:
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(
-        mask.astype(np.uint8), connectivity=4
-    )
-    return count - 1, labels.astype(np.int32), stats.astype(np.int32)
+def _areas_and_sides(labels: Labels, count: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Pixel count and longer bounding-box side of each label 0..count."""
+    at = np.flatnonzero(labels.ravel())
+    flat = labels.ravel()[at]
+    area = np.bincount(flat, minlength=count + 1)
+    rows, cols = np.divmod(at, labels.shape[1])
+    side = np.zeros(count + 1, dtype=np.int64)
+    for coord in (rows, cols):
+        lo = np.full(count + 1, np.iinfo(np.int64).max)
+        hi = np.full(count + 1, -1, dtype=np.int64)
+        np.minimum.at(lo, flat, coord)
+        np.maximum.at(hi, flat, coord)
+        side = np.maximum(side, np.where(hi >= 0, hi - lo + 1, 0))
+    return area, side
+
+
+def _components(mask: Mask) -> tuple[int, Labels]:
+    count, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=4)
+    return count - 1, np.asarray(labels, dtype=np.int32)
 
 
 def _off_colour(

@@ -125,7 +125,10 @@ def boundary_mask(frame: WorkingFrame, config: SegmentConfig) -> Boundaries:
         a[axis], b[axis] = slice(None, -1), slice(1, None)
         pa, pb = tuple(a), tuple(b)
         za, zb = frame.depth[pa], frame.depth[pb]
-        jump = np.abs(za - zb) > config.depth_edge_ratio * np.minimum(za, zb)
+        # Only between two readings: a pixel next to a depth hole is no boundary, and counting
+        # it as one ate the rim of every small object with holes in its depth.
+        read = (za > 0) & (zb > 0)
+        jump = read & (np.abs(za - zb) > config.depth_edge_ratio * np.minimum(za, zb))
         both_normals = frame.has_normal[pa] & frame.has_normal[pb]
         bend = both_normals & (np.einsum("ijk,ijk->ij", frame.normals[pa], frame.normals[pb])
                                < cos_edge)
