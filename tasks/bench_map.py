@@ -20,8 +20,10 @@ from tasks.benchmark.ground_truth import (
     depth_by_gt_frame,
     match_map,
     observed_samples,
+    truth_crop_frames,
     voxel_size,
 )
+from tasks.crops.log import CropConfig
 from tasks.crops.task import crops_task
 from tasks.deblur.task import deblur_task, train_deblur_task
 from tasks.ingest.task import ingest_task
@@ -150,6 +152,7 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
         near = match_map(truth, voxels, poses, seen, tolerance_voxels=LINK_TOLERANCE_VOXELS)
         labels = crop_label_accuracy(truth, crops, matched["object_of_instance"])
         near_labels = crop_label_accuracy(truth, crops, near["object_of_instance"])
+    rule = CropConfig.model_validate({})
     instance_of = {g: m for m, g in near["object_of_instance"].items()}
     by_name = {o["name"]: int(o["id"]) for o in truth.objects}
     frames_per_target = {}
@@ -193,9 +196,14 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
             "label_accuracy_within_one_voxel": near_labels["accuracy"],
             "label_rule": "a crop is right when its instance is the one matched to the object "
             "covering most of its box ('instances' matching; the second figure with the "
-            "within-one-voxel matching, which also gives target_crop_frames)",
+            "within-one-voxel matching, which also gives target_crop_frames; "
+            "target_crop_frames_on_truth: frames whose ground-truth box of the target passes "
+            "the crop size rule)",
             "instances_with_crops": len(set(crops["instance_id"].to_pylist())),
             "target_crop_frames": frames_per_target,
+            "target_crop_frames_on_truth": truth_crop_frames(
+                truth, frames["stamp_ns"].to_pylist(), rule.min_side_px, rule.min_area_px
+            ),
             "targets_with_crops": sum(1 for v in frames_per_target.values() if v > 0),
         },
         "timing": timing,

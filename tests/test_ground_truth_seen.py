@@ -10,7 +10,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from tasks.benchmark.ground_truth import MASK_OFFSET, WorldTruth, observed_samples
+from tasks.benchmark.ground_truth import (
+    MASK_OFFSET,
+    WorldTruth,
+    observed_samples,
+    truth_crop_frames,
+)
 
 W, H, F = 64, 48, 60.0
 K = (F, F, W / 2, H / 2)
@@ -70,3 +75,11 @@ def test_without_depth_readings_nothing_counts_as_seen(tmp_path: Path) -> None:
     truth = WorldTruth(tmp_path)
     seen = observed_samples(truth, {0: np.zeros((H, W), np.float32)}, K, voxel_size=0.02)
     assert not seen[0].any() and not seen[1].any()
+
+
+def test_truth_crop_frames_applies_the_size_rule_to_target_boxes(tmp_path: Path) -> None:
+    _world(tmp_path)
+    truth = WorldTruth(tmp_path)  # the box's mask is 13 x 13 px; "hidden" is no target
+    assert truth_crop_frames(truth, [1000, 2000], min_side=13, min_area=169) == {"box": 1}
+    assert truth_crop_frames(truth, [1000], min_side=14, min_area=1) == {"box": 0}
+    assert truth_crop_frames(truth, [1000], min_side=1, min_area=170) == {"box": 0}

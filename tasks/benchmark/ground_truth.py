@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from tasks.crops.boxes import boxes_from_mask
 from tasks.frame_codec import decode_depth_m
 from tasks.mapping.evaluate import match_instances
 from tasks.transforms import umeyama_se3
@@ -250,6 +251,25 @@ def links_from_truth(truth: WorldTruth, object_of_instance: dict[int, int]) -> d
     return {
         name: instance_of[by_name[name]] for name in truth.targets if by_name[name] in instance_of
     }
+
+
+def truth_crop_frames(
+    truth: WorldTruth, stamps: list[int], min_side: int, min_area: int
+) -> dict[str, int]:
+    """Per target, the frames of the log in which its ground-truth mask's box passes the crop
+    size rule: the most frames a map could give it crops from (a map's rendered box can be
+    larger than the object's visible part, so a map may beat it by a few frames)."""
+    ids = {int(o["id"]): o["name"] for o in truth.objects if o["is_target"]}
+    counts = dict.fromkeys(ids.values(), 0)
+    for stamp in stamps:
+        frame = truth.frame_of_stamp.get(int(stamp))
+        if frame is None:
+            continue
+        for box in boxes_from_mask(truth.mask(frame) + MASK_OFFSET, min_side, min_area):
+            name = ids.get(box.instance_id - MASK_OFFSET)
+            if name is not None:
+                counts[name] += 1
+    return counts
 
 
 def crop_label_accuracy(
