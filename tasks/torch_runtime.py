@@ -46,6 +46,14 @@ def tune_malloc() -> bool:
     return _malloc_tuned
 
 
+def cpu_has_amx() -> bool:
+    """Whether the CPU has AMX tiles, on which oneDNN runs bfloat16 convolutions natively."""
+    import torch
+
+    probe = getattr(torch.cpu, "_is_amx_tile_supported", None)
+    return bool(probe()) if probe is not None else False
+
+
 def device() -> torch.device:
     import torch
 

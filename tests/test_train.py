@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from tasks.encoders import BackboneName, build_encoder, embed_images, load_trained_encoder
+from tasks.torch_runtime import cpu_has_amx
 from tasks.train import TrainConfig, TrainData, TrainResult, train_encoder
 from tasks.train.augment import build_augment
 from tasks.train.config import AugmentConfig
@@ -170,6 +171,23 @@ def test_feature_cache_size_is_reported(tiny_runs: tuple[TrainResult, TrainResul
         assert images == 15
         assert result.feature_cache_bytes == images * 4 * 112 * 2 * 2 * 2
         assert result.feature_cache_s > 0
+
+
+def test_cache_precision_is_resolved_and_recorded() -> None:
+    data = toy_data(crops_per=1, photos_per=1)
+    small = TrainData(
+        data.crops[:6], data.crop_instances[:6], data.photos[:3], data.photo_instances[:3]
+    )
+    runs = {
+        p: train_encoder(
+            small, TINY.model_copy(update={"feature_cache": "augmented", "cache_precision": p})
+        )
+        for p in ("float32", "bfloat16", "auto")
+    }
+    assert not runs["float32"].feature_cache_bf16 and runs["bfloat16"].feature_cache_bf16
+    assert runs["auto"].feature_cache_bf16 == cpu_has_amx()
+    f32, bf16 = runs["float32"].curve[0].total, runs["bfloat16"].curve[0].total
+    assert f32 != bf16 and abs(f32 - bf16) < 0.01 * abs(f32)  # measured 0.2 %
 
 
 def test_auto_feature_cache_is_on_for_cpu_only() -> None:

@@ -91,6 +91,12 @@ class TrainConfig(BaseModel):
         "augmented: run them once on `augment_copies` seeded augmentations of each image and "
         "train on the cached maps, each view drawing one copy; auto: augmented on CPU, off on CUDA",
     )
+    cache_precision: Literal["auto", "float32", "bfloat16"] = Field(
+        default="auto",
+        description="arithmetic of the frozen stages while the feature cache is built on CPU "
+        "(with amp on it follows amp): auto = bfloat16 on a CPU with AMX tiles, where the "
+        "frozen stages ran 2x faster, else float32; the trainable stage stays float32",
+    )
     augment_copies: int = Field(
         default=4, ge=1, description="augmented copies per image in the feature cache"
     )

@@ -30,8 +30,8 @@ from tasks.encoders import Encoder, build_encoder
 from tasks.encoders.checkpoints import CheckpointParts, read_state_dict, split_checkpoint
 from tasks.encoders.embed import photo_view
 from tasks.encoders.preprocess import resize_batch
+from tasks.torch_runtime import cpu_has_amx, seed_everything, tune_malloc
 from tasks.torch_runtime import device as default_device
-from tasks.torch_runtime import seed_everything, tune_malloc
 from tasks.train.augment import build_augment
 from tasks.train.config import TrainConfig
 from tasks.train.dann import reversal_weight, reverse_grad
@@ -218,6 +218,10 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
     dev = _device(config)
     use_amp = config.amp == "on" or (config.amp == "auto" and dev.type == "cuda")
     use_cache = config.uses_feature_cache(dev.type)
+    cache_bf16 = dev.type == "cpu" and (
+        config.cache_precision == "bfloat16"
+        or (config.cache_precision == "auto" and cpu_has_amx())
+    )
     seed_everything(config.seed)
     with _cpu_settings(dev.type == "cpu", config.threads):
         class_ids = data.class_ids()
@@ -272,7 +276,7 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
         cache_bytes, cache_s = 0, 0.0
         if use_cache:
             cache_start = time.perf_counter()
-            with torch.autocast(dev.type, enabled=use_amp):
+            with torch.autocast(dev.type, enabled=use_amp or cache_bf16):
                 cache = build_feature_cache(
                     model.encoder, pool, augment, config.augment_copies, dev, progress=progress
                 )
@@ -355,4 +359,5 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
         amp=use_amp,
         feature_cache_bytes=cache_bytes,
         feature_cache_s=cache_s,
+        feature_cache_bf16=use_cache and (use_amp or cache_bf16),
     )

@@ -43,6 +43,8 @@ class TrainResult:
     """Size of the cached frozen feature maps (0 when the run augmented every step)."""
     feature_cache_s: float = 0.0
     """Seconds spent building that cache (part of wall_s, not of images_per_s)."""
+    feature_cache_bf16: bool = False
+    """Whether the frozen stages ran in bfloat16 while the cache was built."""
 
     def save(self, path: Path) -> None:
         torch.save(self.state_dict, path)

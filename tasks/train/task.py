@@ -102,7 +102,14 @@ def train_task(
                 method=method,
                 shots=shots_used,  # photos per object actually used, as evaluations record
                 backbone=config.backbone,
-                hyperparams=params,
+                # what "auto" settings resolved to on this machine
+                hyperparams={
+                    **params,
+                    "resolved": {
+                        "amp": result.amp,
+                        "feature_cache_bf16": result.feature_cache_bf16,
+                    },
+                },
                 seed=seed,
                 input_fingerprints={**inputs, "map_version": data.map_version},
                 curve=[asdict(e) for e in result.curve],
