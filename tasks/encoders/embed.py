@@ -10,6 +10,7 @@ from tqdm import tqdm
 
 from tasks.encoders.base import Encoder
 from tasks.encoders.preprocess import Image, preprocess
+from tasks.torch_runtime import cpu_has_amx
 from tasks.torch_runtime import device as default_device
 
 
@@ -27,7 +28,9 @@ def embed_images(
     encoder.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     out = np.empty((len(images), encoder.feature_dim), dtype=np.float32)
     starts = range(0, len(images), batch_size)
-    with torch.inference_mode(), torch.autocast(target.type, enabled=target.type == "cuda"):
+    # float16 on CUDA; bfloat16 on a CPU with AMX tiles, where Lite0 ran 1.6x faster
+    fast = target.type == "cuda" or (target.type == "cpu" and cpu_has_amx())
+    with torch.inference_mode(), torch.autocast(target.type, enabled=fast):
         for start in tqdm(starts, desc="embed", disable=not progress):
             batch = preprocess(images[start : start + batch_size], size, train=False)
             batch = batch.to(target).contiguous(memory_format=torch.channels_last)

@@ -98,7 +98,7 @@ class TrainConfig(BaseModel):
         "frozen stages ran 2x faster, else float32; the trainable stage stays float32",
     )
     augment_copies: int = Field(
-        default=4, ge=1, description="augmented copies per image in the feature cache"
+        default=3, ge=1, description="augmented copies per image in the feature cache"
     )
 
     @property
