@@ -218,8 +218,10 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
     dev = _device(config)
     use_amp = config.amp == "on" or (config.amp == "auto" and dev.type == "cuda")
     use_cache = config.uses_feature_cache(dev.type)
+    # CPU autocast computes in bfloat16; amp on CPU casts the cache the same way
     cache_bf16 = dev.type == "cpu" and (
-        config.cache_precision == "bfloat16"
+        use_amp
+        or config.cache_precision == "bfloat16"
         or (config.cache_precision == "auto" and cpu_has_amx())
     )
     seed_everything(config.seed)
@@ -359,5 +361,5 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
         amp=use_amp,
         feature_cache_bytes=cache_bytes,
         feature_cache_s=cache_s,
-        feature_cache_bf16=use_cache and (use_amp or cache_bf16),
+        feature_cache_bf16=use_cache and cache_bf16,
     )
