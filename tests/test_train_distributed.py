@@ -92,7 +92,9 @@ def warehouse(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def two_process_run(warehouse: Path) -> dict[str, Any]:
     """What `bridgenav train --method crossia_dann --epochs 1 --input-size 32 --nproc 2` runs
     (without starting Prefect's server for it)."""
-    overrides = {"epochs": 1, "input_size": 32}
+    # float32 cache: bfloat16 rounding depends on how each rank's batches fall, which would
+    # hide the float-rounding agreement with one process that the test below checks
+    overrides = {"epochs": 1, "input_size": 32, "cache_precision": "float32"}
     return train_task.fn(warehouse, ENV, "crossia_dann", None, "none", overrides, 0, False, 2)
 
 
