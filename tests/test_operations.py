@@ -78,6 +78,23 @@ def test_a_second_writer_waits_or_refuses(tmp_path: Path) -> None:
     acquire_writer_lock(tmp_path, wait=False)  # free again once the holder is gone
 
 
+def test_a_busy_lock_never_names_an_exited_process(tmp_path: Path) -> None:
+    """Between taking the lock and writing its name, a new holder leaves the old name (a killed
+    run's) in the file: the waiter must not report that dead process as the writer."""
+    import fcntl
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    lock = tmp_path / ".writer.lock"
+    lock.write_text(f"pid {dead.pid}")
+    with lock.open("a+") as holder:  # holds the lock without having written its name yet
+        fcntl.flock(holder.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(WarehouseBusy) as busy:
+            acquire_writer_lock(tmp_path, wait=False)
+    assert f"pid {dead.pid}" not in str(busy.value)
+    assert "being written by another process" in str(busy.value)
+
+
 def test_a_served_flow_holds_the_lock_for_its_run_only(tmp_path: Path) -> None:
     probe = (
         "import sys; from pathlib import Path;"

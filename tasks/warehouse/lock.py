@@ -38,8 +38,7 @@ def acquire_writer_lock(
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
             break
         except BlockingIOError:
-            fh.seek(0)
-            holder = fh.read().strip() or "another process"
+            holder = _holder_name(fh)
             if not wait or (timeout_s is not None and time.monotonic() - started > timeout_s):
                 fh.close()
                 raise WarehouseBusy(f"warehouse {root} is being written by {holder}") from None
@@ -52,6 +51,31 @@ def acquire_writer_lock(
     fh.write(f"pid {os.getpid()}")
     fh.flush()
     _HELD[path] = fh
+
+
+def _holder_name(fh: IO[str], tries: int = 5, pause_s: float = 0.05) -> str:
+    """The name the lock file gives its holder. A new holder writes its name just after it takes
+    the lock, so for a moment the file may still name a process that has exited (a killed run):
+    such a name is read again, then given up for "another process"."""
+    for attempt in range(tries):
+        fh.seek(0)
+        text = fh.read().strip()
+        if text.startswith("pid ") and text[4:].isdigit() and not _alive(int(text[4:])):
+            if attempt < tries - 1:
+                time.sleep(pause_s)
+            continue
+        return text or "another process"
+    return "another process"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 @contextmanager
