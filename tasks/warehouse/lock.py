@@ -69,12 +69,13 @@ def _holder_name(fh: IO[str], tries: int = 5, pause_s: float = 0.05) -> str:
 
 
 def _alive(pid: int) -> bool:
+    """Signal 0 checks existence; a process of another user refuses it but exists."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
-        return True
+        pass
     return True
 
 
