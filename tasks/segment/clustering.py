@@ -73,14 +73,17 @@ def _areas_and_sides(labels: Labels, count: int) -> tuple[NDArray[np.int64], NDA
     at = np.flatnonzero(labels.ravel())
     flat = labels.ravel()[at]
     area = np.bincount(flat, minlength=count + 1)
-    rows, cols = np.divmod(at, labels.shape[1])
+    rows = at // labels.shape[1]  # np.divmod is 4x slower than // and a multiply
+    cols = at - rows * labels.shape[1]
     side = np.zeros(count + 1, dtype=np.int64)
-    for coord in (rows, cols):
-        lo = np.full(count + 1, np.iinfo(np.int64).max)
-        hi = np.full(count + 1, -1, dtype=np.int64)
-        np.minimum.at(lo, flat, coord)
-        np.maximum.at(hi, flat, coord)
-        side = np.maximum(side, np.where(hi >= 0, hi - lo + 1, 0))
+    for coord, size in ((rows, labels.shape[0]), (cols, labels.shape[1])):
+        # Which labels occur at each row (column): the first and last are the box's edges.
+        present = np.bincount(coord * (count + 1) + flat, minlength=size * (count + 1)) > 0
+        present = present.reshape(size, count + 1)
+        seen = present.any(axis=0)
+        first = np.argmax(present, axis=0)
+        last = size - 1 - np.argmax(present[::-1], axis=0)
+        side = np.maximum(side, np.where(seen, last - first + 1, 0))
     return area, side
 
 
@@ -99,9 +102,9 @@ def _off_colour(
     off: Mask = np.zeros(supports.shape, dtype=bool)
     for piece in range(1, support_count + 1):
         rows, cols = np.nonzero(supports == piece)
-        if -float(np.median(frame.points[rows, cols] @ up)) > config.flat_max_drop_m:
+        if -float(np.median(frame.points[:, rows, cols].T @ up)) > config.flat_max_drop_m:
             continue
-        colours = frame.lab[rows, cols]
+        colours = frame.lab[:, rows, cols].T
         diff = colours - np.median(colours, axis=0).astype(np.float32)
         far = np.einsum("ij,ij->i", diff, diff) > limit_sq
         off[rows[far], cols[far]] = True

@@ -17,7 +17,10 @@ Mask = NDArray[np.bool_]
 
 @dataclass(frozen=True)
 class WorkingFrame:
-    """A frame reduced to working resolution; ``valid`` marks pixels with usable depth."""
+    """A frame reduced to working resolution; ``valid`` marks pixels with usable depth.
+
+    Colour, points and normals are channel planes (3 x H x W): per-pixel vector arithmetic on
+    contiguous planes runs about 4x faster than on interleaved H x W x 3 images."""
 
     lab: F32
     depth: F32
@@ -48,7 +51,9 @@ def prepare_frame(
         small = np.ascontiguousarray(rgb[:h, :w])
     else:
         small = np.asarray(cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA), dtype=np.uint8)
-    lab = cv2.cvtColor(small, cv2.COLOR_RGB2LAB).astype(np.float32)
+    lab = np.ascontiguousarray(
+        cv2.cvtColor(small, cv2.COLOR_RGB2LAB).astype(np.float32).transpose(2, 0, 1)
+    )
 
     fx, fy, cx, cy = intrinsics
     u = ((np.arange(w) * s + offset - cx) / fx).astype(np.float32)
@@ -63,7 +68,7 @@ def prepare_frame(
 
 
 def _back_project(depth: F32, u: F32, v: F32) -> F32:
-    return np.stack([depth * u[None, :], depth * v[:, None], depth], axis=-1).astype(np.float32)
+    return np.stack([depth * u[None, :], depth * v[:, None], depth])
 
 
 def _smooth_depth(depth: F32, valid: Mask, size: int) -> F32:
@@ -80,27 +85,30 @@ def _normals(points: F32, valid: Mask) -> tuple[F32, Mask]:
     """Unit normals facing the camera, from central differences of the point map."""
     gx = np.zeros_like(points)
     gy = np.zeros_like(points)
-    gx[:, 1:-1] = points[:, 2:] - points[:, :-2]
-    gy[1:-1] = points[2:] - points[:-2]
+    gx[:, :, 1:-1] = points[:, :, 2:] - points[:, :, :-2]
+    gy[:, 1:-1] = points[:, 2:] - points[:, :-2]
     normals = _cross(gy, gx)
-    length = np.sqrt(np.einsum("ijk,ijk->ij", normals, normals))
+    length = np.sqrt(dot3(normals, normals))
     kernel = np.ones((3, 3), np.uint8)
     has_normal = cv2.erode(valid.astype(np.uint8), kernel, borderValue=0).astype(bool)
     has_normal &= length > 0
-    normals /= np.where(has_normal, length, 1.0)[..., None]
-    normals[~has_normal] = 0
-    return normals.astype(np.float32), has_normal
+    normals /= np.where(has_normal, length, 1.0)
+    normals[:, ~has_normal] = 0
+    return normals, has_normal
 
 
 def _cross(a: F32, b: F32) -> F32:
-    """a x b over the last axis (np.cross is several times slower on HxWx3 images)."""
+    """a x b of two 3 x H x W plane stacks."""
     out = np.empty_like(a)
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    np.subtract(ay * bz, az * by, out=out[..., 0])
-    np.subtract(az * bx, ax * bz, out=out[..., 1])
-    np.subtract(ax * by, ay * bx, out=out[..., 2])
+    np.subtract(a[1] * b[2], a[2] * b[1], out=out[0])
+    np.subtract(a[2] * b[0], a[0] * b[2], out=out[1])
+    np.subtract(a[0] * b[1], a[1] * b[0], out=out[2])
     return out
+
+
+def dot3(a: F32, b: NDArray[np.float32]) -> F32:
+    """Per-pixel dot product of a 3 x H x W plane stack with another, or with a 3-vector."""
+    return np.asarray(a[0] * b[0] + a[1] * b[1] + a[2] * b[2], dtype=np.float32)
 
 
 @dataclass(frozen=True)
@@ -124,16 +132,16 @@ def boundary_mask(frame: WorkingFrame, config: SegmentConfig) -> Boundaries:
         b = [slice(None), slice(None)]
         a[axis], b[axis] = slice(None, -1), slice(1, None)
         pa, pb = tuple(a), tuple(b)
+        ca, cb = (slice(None), *pa), (slice(None), *pb)  # the same pixels in a plane stack
         za, zb = frame.depth[pa], frame.depth[pb]
         # Only between two readings: a pixel next to a depth hole is no boundary, and counting
         # it as one ate the rim of every small object with holes in its depth.
         read = (za > 0) & (zb > 0)
         jump = read & (np.abs(za - zb) > config.depth_edge_ratio * np.minimum(za, zb))
         both_normals = frame.has_normal[pa] & frame.has_normal[pb]
-        bend = both_normals & (np.einsum("ijk,ijk->ij", frame.normals[pa], frame.normals[pb])
-                               < cos_edge)
-        dlab = frame.lab[pa] - frame.lab[pb]
-        colour = np.einsum("ijk,ijk->ij", dlab, dlab) > colour_sq
+        bend = both_normals & (dot3(frame.normals[ca], frame.normals[cb]) < cos_edge)
+        dlab = frame.lab[ca] - frame.lab[cb]
+        colour = dot3(dlab, dlab) > colour_sq
         jumps[pa] |= jump
         geometric[pa] |= jump | bend
         colour_edges[pa] |= colour
@@ -150,8 +158,8 @@ def label_extents(labels: NDArray[np.int32], count: int, frame: WorkingFrame) ->
         return extents
     order = np.argsort(ids, kind="stable")
     ids = ids[order]
-    pts = frame.points.reshape(-1, 3)[np.flatnonzero(keep)[order]]
+    pts = np.take(frame.points.reshape(3, -1), np.flatnonzero(keep)[order], axis=1)
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
-    span = np.maximum.reduceat(pts, starts, axis=0) - np.minimum.reduceat(pts, starts, axis=0)
-    extents[ids[starts]] = np.linalg.norm(span, axis=1)
+    span = np.stack([np.maximum.reduceat(c, starts) - np.minimum.reduceat(c, starts) for c in pts])
+    extents[ids[starts]] = np.sqrt(dot3(span, span))
     return extents

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 
-import numpy as np
 import pyarrow as pa
-from numpy.typing import NDArray
 from tqdm import tqdm
 
 from tasks.frame_codec import Frame, iter_frames
@@ -37,23 +35,26 @@ def segment_log(
     cfg = config.model_copy(update={"world_z_up": config.world_z_up and world_is_z_up(poses)})
     segmenter = Segmenter(cfg)
 
-    def run(frame: Frame) -> tuple[int, NDArray[np.int32]]:
+    def run(frame: Frame) -> tuple[int, int, bytes]:
         pose = frame.camera_to_world if cfg.world_z_up else None
-        return frame.frame_idx, segmenter(frame.rgb, frame.depth_m, frame.intrinsics, pose)
+        labels = segmenter(frame.rgb, frame.depth_m, frame.intrinsics, pose)
+        # Encoded in the worker: PNG encoding releases the GIL, so it overlaps the other frames.
+        return frame.frame_idx, int(labels.max(initial=0)), labels_to_png(labels)
 
     # The geometric method works at 1/downscale: decoding the colour image there is cheaper.
     reduce = cfg.downscale if cfg.method == "geometric" and cfg.downscale in (2, 4, 8) else 1
     stream = iter_frames(frames, poses, rgb_override=rgb_override, rgb_reduce=reduce)
     rows: list[tuple[int, int, bytes]] = []
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        for idx, labels in tqdm(
-            pool.map(run, stream),
-            total=frames.num_rows,
-            disable=not progress,
-            desc="segment",
-            unit="frame",
-        ):
-            rows.append((idx, int(labels.max(initial=0)), labels_to_png(labels)))
+        rows.extend(
+            tqdm(
+                pool.map(run, stream),
+                total=frames.num_rows,
+                disable=not progress,
+                desc="segment",
+                unit="frame",
+            )
+        )
     keys = frames.slice(0, 1).select(["robot_id", "env_id", "log_id"]).to_pylist()
     n = len(rows)
     key = keys[0] if keys else {"robot_id": "", "env_id": "", "log_id": ""}

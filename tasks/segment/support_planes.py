@@ -7,7 +7,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tasks.segment.config import SegmentConfig
-from tasks.segment.geometry import F32, Mask, WorkingFrame, label_extents
+from tasks.segment.geometry import F32, Mask, WorkingFrame, dot3, label_extents
 
 _CAMERA_UP_GUESS = np.array([0.0, -1.0, 0.0], dtype=np.float32)  # optical frame: y points down
 
@@ -24,7 +24,7 @@ def up_in_camera(
 
 def _dominant_up(frame: WorkingFrame) -> F32:
     """Mean normal of the surfaces facing roughly up, refined with a narrowing cone."""
-    normals = frame.normals[frame.has_normal]
+    normals = frame.normals[:, frame.has_normal].T
     up = _CAMERA_UP_GUESS
     for cone_deg in (50.0, 30.0, 15.0):
         near = normals[normals @ up > np.cos(np.deg2rad(cone_deg))]
@@ -43,8 +43,8 @@ def support_regions(
     Supports are peaks of the height histogram of upward-facing pixels; pieces of a peak smaller
     than ``min_support_size_m`` are object tops and are left out.
     """
-    height = frame.points @ up
-    up_dot = frame.normals @ up
+    height = dot3(frame.points, up)
+    up_dot = dot3(frame.normals, up)
     facing_up = frame.has_normal & (up_dot > np.cos(np.deg2rad(config.horizontal_deg)))
     loose = ~frame.has_normal | (up_dot > np.cos(np.deg2rad(min(2 * config.horizontal_deg, 80))))
     # Right on a plane a bent normal is tolerated (smoothing bends normals next to objects), but
