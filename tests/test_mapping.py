@@ -314,3 +314,35 @@ def test_voxel_keys_round_trip() -> None:
     np.testing.assert_array_equal(unpack(pack(ijk)), ijk)
     with pytest.raises(ValueError):
         pack(np.array([[131072, 0, 0]], dtype=np.int32))
+
+
+def cut_head(labels: NDArray[np.int32], depth: NDArray[np.float32], pose: NDArray[np.float64],
+             obj: int, height: float, head_id: int) -> NDArray[np.int32]:
+    """Labels with object ``obj``'s pixels above world height ``height`` given ``head_id``."""
+    fx, fy, cx, cy = INTRINSICS
+    vv, uu = np.nonzero(labels == obj)
+    d = depth[vv, uu]
+    cam = np.stack([(uu - cx) / fx * d, (vv - cy) / fy * d, d], axis=1)
+    z = cam @ pose[2, :3] + pose[2, 3]
+    out = labels.copy()
+    out[vv[z > height], uu[z > height]] = head_id
+    return out
+
+
+@pytest.mark.parametrize("join", [True, False])
+def test_an_object_cut_at_the_same_height_in_every_frame_is_one_instance(
+    scene: Scene, frames: list[Frame], join: bool
+) -> None:
+    # Object 3 (0.22 m tall) loses its top 6 cm to a second segment in every frame, as a doll's
+    # head does at the depth step under its chin: only joining touching instances mends it.
+    config = MapConfig() if join else MapConfig(merge_touching_contact=None)
+    m = InstanceMap(config)
+    for labels, depth, pose in frames:
+        m.integrate(cut_head(labels, depth, pose, 3, TABLE_TOP + 0.16, 9), depth, INTRINSICS, pose)
+    m.finalize()
+    ijk, ids = m.instance_voxels()
+    gt_ijk, gt_ids = gt_voxels(scene, m.config.voxel_size)
+    result = match_instances(ijk, ids, gt_ijk, gt_ids, m.config.voxel_size)
+    assert result["recall"] == 1.0
+    assert len(np.unique(ids)) == len(scene.object_points) + (0 if join else 1)
+    assert result["precision"] == (1.0 if join else len(scene.object_points) / 7)

@@ -61,6 +61,14 @@ class MapConfig(BaseModel):
         description="fraction of a paired segment's points inside a second instance that counts"
         " as the two instances co-occurring in that frame",
     )
+    merge_touching_contact: float | None = Field(
+        default=0.3,
+        ge=0,
+        description="finalize() joins instances whose voxels touch when the voxels of each lying"
+        " next to the other number at least this fraction of the smaller instance (an object"
+        " that every frame cut at the same depth step, such as a doll's head and body), as long"
+        " as the joined instance stays within max_instance_extent_m; None keeps them apart",
+    )
     merge_min_frames: int = Field(
         default=1000, ge=1, description="co-occurring frames after which two instances are merged"
     )

@@ -25,6 +25,7 @@ from tasks.mapping.occupancy import (
     floor_grid,
     free_voxels,
 )
+from tasks.mapping.touching import touching_groups
 from tasks.mapping.voxel_keys import (
     connected_clusters,
     lookup,
@@ -252,7 +253,8 @@ class InstanceMap:
         self._co_occurrence = merged
 
     def finalize(self) -> None:
-        """Merge co-occurring instances, drop rare or small ones, renumber densely 1..K."""
+        """Merge co-occurring instances, drop rare or small ones, join touching ones, renumber
+        densely 1..K."""
         self._merge_co_occurring()
         labelled = (self._labels > 0) & (self._conf > 0)
         if self.config.cluster_gap_voxels > 0:
@@ -266,6 +268,10 @@ class InstanceMap:
             and counts[inst] >= self.config.min_voxels
             and not too_long[inst]
         ]
+        if self.config.merge_touching_contact is not None:
+            survivors = self._join_touching(
+                labelled, survivors, self.config.merge_touching_contact
+            )
         renumber = np.zeros(self._next_id, dtype=np.int32)
         renumber[survivors] = np.arange(1, len(survivors) + 1, dtype=np.int32)
         new_labels = np.where(labelled, renumber[self._labels], 0)
@@ -278,6 +284,22 @@ class InstanceMap:
         self._merged_into.clear()
         self._next_id = len(survivors) + 1
         self.revision += 1
+
+    def _join_touching(
+        self, labelled: NDArray[np.bool_], survivors: list[int], min_contact: float
+    ) -> list[int]:
+        """Join surviving instances whose voxels touch (see tasks/mapping/touching.py); returns
+        the instances left."""
+        alive = labelled & np.isin(self._labels, survivors)
+        max_side = int(np.floor(self.config.max_instance_extent_m / self.config.voxel_size + 1e-6))
+        joins = touching_groups(self._keys[alive], self._labels[alive], min_contact, max_side)
+        target = np.arange(self._next_id, dtype=np.int32)
+        for inst, into in joins.items():
+            if inst != into:
+                target[inst] = into
+                self._observations[into] += self._observations[inst]
+        self._labels = np.where(alive, target[self._labels], self._labels).astype(np.int32)
+        return [inst for inst in survivors if joins.get(inst, inst) == inst]
 
     def _in_largest_cluster(self, labelled: NDArray[np.bool_]) -> NDArray[np.bool_]:
         """Mask of the labelled voxels lying in their instance's largest spatial cluster: stray
