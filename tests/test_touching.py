@@ -40,6 +40,7 @@ def test_a_head_on_a_body_joins_it_and_the_larger_label_survives() -> None:
     far = block((8, 0, 0), (9, 1, 1))  # two voxels of gap: no contact
     keys, labels = voxel_set((5, head), (7, body), (9, far))
     assert touching_groups(keys, labels, 0.3, 18) == {5: 7, 7: 7, 9: 9}
+    assert touching_groups(keys[:0], labels[:0], 0.3, 18) == {}
 
 
 def test_a_corner_contact_below_the_threshold_stays_apart() -> None:

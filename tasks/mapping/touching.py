@@ -72,14 +72,17 @@ def touching_groups(
     ``min_contact`` times the smaller instance's voxel count are joined, best first, unless the
     joined bounding box would exceed ``max_side_voxels`` on a side. The larger instance's label
     survives a join (the lower label on equal sizes)."""
-    present, sizes = np.unique(labels[labels > 0], return_counts=True)
-    size = {int(i): int(n) for i, n in zip(present, sizes, strict=True)}
-    ijk = unpack(keys)
-    lo: dict[int, I64] = {}
-    hi: dict[int, I64] = {}
-    for inst in size:
-        pts = ijk[labels == inst]
-        lo[inst], hi[inst] = pts.min(axis=0).astype(np.int64), pts.max(axis=0).astype(np.int64)
+    inside = np.flatnonzero(labels > 0)
+    if len(inside) == 0:
+        return {}
+    order = inside[np.argsort(labels[inside], kind="stable")]
+    grouped = labels[order]
+    starts = np.flatnonzero(np.r_[True, grouped[1:] != grouped[:-1]])
+    ijk = unpack(keys[order]).astype(np.int64)
+    ids = [int(i) for i in grouped[starts]]
+    size = dict(zip(ids, np.diff(np.r_[starts, len(order)]).tolist(), strict=True))
+    lo: dict[int, I64] = dict(zip(ids, np.minimum.reduceat(ijk, starts, axis=0), strict=True))
+    hi: dict[int, I64] = dict(zip(ids, np.maximum.reduceat(ijk, starts, axis=0), strict=True))
     ranked = sorted(
         (c for c in contacts(keys, labels)
          if c.voxels >= min_contact * min(size[c.first], size[c.second])),
