@@ -28,6 +28,7 @@ from tasks.mapping.occupancy import (
 from tasks.mapping.touching import touching_groups
 from tasks.mapping.voxel_keys import (
     connected_clusters,
+    label_boxes,
     lookup,
     pack,
     unique_sorted,
@@ -321,16 +322,9 @@ class InstanceMap:
     def _too_long(self, labelled: NDArray[np.bool_]) -> NDArray[np.bool_]:
         """Per instance id: whether its labelled voxels span more than max_instance_extent_m."""
         too_long = np.zeros(self._next_id, dtype=bool)
-        labels = self._labels[labelled]
-        if len(labels) == 0:
-            return too_long
-        ijk = unpack(self._keys[labelled]).astype(np.int64)
-        order = np.argsort(labels, kind="stable")
-        labels, ijk = labels[order], ijk[order]
-        starts = np.flatnonzero(np.r_[True, labels[1:] != labels[:-1]])
-        span = np.maximum.reduceat(ijk, starts, axis=0) - np.minimum.reduceat(ijk, starts, axis=0)
-        side = (span.max(axis=1) + 1) * self.config.voxel_size
-        too_long[labels[starts]] = side > self.config.max_instance_extent_m + 1e-9
+        ids, _, lo, hi = label_boxes(self._keys[labelled], self._labels[labelled])
+        side = ((hi - lo).max(axis=1, initial=0) + 1) * self.config.voxel_size
+        too_long[ids] = side > self.config.max_instance_extent_m + 1e-9
         return too_long
 
     # -- read-out -------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from tasks.mapping.voxel_keys import lookup, pack, unpack
+from tasks.mapping.voxel_keys import label_boxes, lookup, pack, unpack
 
 I32 = NDArray[np.int32]
 I64 = NDArray[np.int64]
@@ -72,17 +72,11 @@ def touching_groups(
     ``min_contact`` times the smaller instance's voxel count are joined, best first, unless the
     joined bounding box would exceed ``max_side_voxels`` on a side. The larger instance's label
     survives a join (the lower label on equal sizes)."""
-    inside = np.flatnonzero(labels > 0)
-    if len(inside) == 0:
-        return {}
-    order = inside[np.argsort(labels[inside], kind="stable")]
-    grouped = labels[order]
-    starts = np.flatnonzero(np.r_[True, grouped[1:] != grouped[:-1]])
-    ijk = unpack(keys[order]).astype(np.int64)
-    ids = [int(i) for i in grouped[starts]]
-    size = dict(zip(ids, np.diff(np.r_[starts, len(order)]).tolist(), strict=True))
-    lo: dict[int, I64] = dict(zip(ids, np.minimum.reduceat(ijk, starts, axis=0), strict=True))
-    hi: dict[int, I64] = dict(zip(ids, np.maximum.reduceat(ijk, starts, axis=0), strict=True))
+    inside = labels > 0
+    ids, counts, lows, highs = label_boxes(keys[inside], labels[inside])
+    size = dict(zip(ids.tolist(), counts.tolist(), strict=True))
+    lo: dict[int, I64] = dict(zip(ids.tolist(), lows, strict=True))
+    hi: dict[int, I64] = dict(zip(ids.tolist(), highs, strict=True))
     ranked = sorted(
         (c for c in contacts(keys, labels)
          if c.voxels >= min_contact * min(size[c.first], size[c.second])),

@@ -62,6 +62,22 @@ def lookup(sorted_keys: I64, keys: I64) -> I64:
     return np.where(sorted_keys[pos] == keys, pos, -1).astype(np.int64)
 
 
+def label_boxes(keys: I64, labels: NDArray[np.integer]) -> tuple[I64, I64, I64, I64]:
+    """Per distinct label (ascending): the label, its voxel count, and the lowest and highest
+    voxel index of its voxels on each axis (int64 K x 3)."""
+    if len(labels) == 0:
+        empty = np.empty(0, dtype=np.int64)
+        return empty, empty, np.empty((0, 3), np.int64), np.empty((0, 3), np.int64)
+    order = np.argsort(labels, kind="stable")
+    grouped = np.asarray(labels)[order].astype(np.int64)
+    starts = np.flatnonzero(np.r_[True, grouped[1:] != grouped[:-1]])
+    ijk = unpack(keys[order]).astype(np.int64)
+    counts = np.diff(np.r_[starts, len(grouped)])
+    lo = np.minimum.reduceat(ijk, starts, axis=0)
+    hi = np.maximum.reduceat(ijk, starts, axis=0)
+    return grouped[starts], counts, lo, hi
+
+
 def connected_clusters(keys: I64, groups: NDArray[np.integer], gap: int = 1) -> I64:
     """Cluster id of each voxel: voxels of the same group within ``gap`` voxels of each other
     (26-neighbourhood for gap 1) share a cluster; ids are the smallest member index.
