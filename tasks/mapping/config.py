@@ -83,3 +83,9 @@ class MapConfig(BaseModel):
     step_height: float = Field(
         default=0.08, ge=0, description="occupied voxels lower than this above the floor are floor"
     )
+
+    @property
+    def max_instance_side_voxels(self) -> int:
+        """max_instance_extent_m in whole voxels (an instance of that many voxels on a side is
+        still an object; the small epsilon absorbs float error such as 0.36 / 0.02 = 17.99...)."""
+        return int(self.max_instance_extent_m / self.voxel_size + 1e-6)

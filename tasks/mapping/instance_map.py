@@ -292,7 +292,7 @@ class InstanceMap:
         """Join surviving instances whose voxels touch (see tasks/mapping/touching.py); returns
         the instances left."""
         alive = labelled & np.isin(self._labels, survivors)
-        max_side = int(np.floor(self.config.max_instance_extent_m / self.config.voxel_size + 1e-6))
+        max_side = self.config.max_instance_side_voxels
         joins = touching_groups(self._keys[alive], self._labels[alive], min_contact, max_side)
         target = np.arange(self._next_id, dtype=np.int32)
         for inst, into in joins.items():
@@ -323,8 +323,8 @@ class InstanceMap:
         """Per instance id: whether its labelled voxels span more than max_instance_extent_m."""
         too_long = np.zeros(self._next_id, dtype=bool)
         ids, _, lo, hi = label_boxes(self._keys[labelled], self._labels[labelled])
-        side = ((hi - lo).max(axis=1, initial=0) + 1) * self.config.voxel_size
-        too_long[ids] = side > self.config.max_instance_extent_m + 1e-9
+        side = (hi - lo).max(axis=1, initial=0) + 1
+        too_long[ids] = side > self.config.max_instance_side_voxels
         return too_long
 
     # -- read-out -------------------------------------------------------------------------------

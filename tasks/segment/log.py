@@ -44,9 +44,8 @@ def segment_log(
     # The geometric method works at 1/downscale: decoding the colour image there is cheaper.
     reduce = cfg.downscale if cfg.method == "geometric" and cfg.downscale in (2, 4, 8) else 1
     stream = iter_frames(frames, poses, rgb_override=rgb_override, rgb_reduce=reduce)
-    rows: list[tuple[int, int, bytes]] = []
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        rows.extend(
+        rows = list(
             tqdm(
                 pool.map(run, stream),
                 total=frames.num_rows,
