@@ -95,6 +95,31 @@ def test_a_busy_lock_never_names_an_exited_process(tmp_path: Path) -> None:
     assert "being written by another process" in str(busy.value)
 
 
+def test_a_busy_lock_names_a_holder_that_writes_its_name_late(tmp_path: Path) -> None:
+    """A new holder empties the lock file, then writes its name: a waiter reading the file in
+    between must wait for the name rather than report an anonymous writer."""
+    import fcntl
+    import os
+    import threading
+    import time
+
+    lock = tmp_path / ".writer.lock"
+    with lock.open("a+") as holder:  # holds the lock, its file still empty
+        fcntl.flock(holder.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+        def write_name() -> None:
+            time.sleep(0.08)
+            holder.write(f"pid {os.getpid()}")
+            holder.flush()
+
+        late = threading.Thread(target=write_name)
+        late.start()
+        with pytest.raises(WarehouseBusy) as busy:
+            acquire_writer_lock(tmp_path, wait=False)
+        late.join()
+    assert f"being written by pid {os.getpid()}" in str(busy.value)
+
+
 def test_a_served_flow_holds_the_lock_for_its_run_only(tmp_path: Path) -> None:
     probe = (
         "import sys; from pathlib import Path;"

@@ -54,17 +54,17 @@ def acquire_writer_lock(
 
 
 def _holder_name(fh: IO[str], tries: int = 5, pause_s: float = 0.05) -> str:
-    """The name the lock file gives its holder. A new holder writes its name just after it takes
-    the lock, so for a moment the file may still name a process that has exited (a killed run):
-    such a name is read again, then given up for "another process"."""
+    """The name the lock file gives its holder. A new holder empties the file and writes its name
+    just after it takes the lock, so for a moment the file may be empty or still name a process
+    that has exited (a killed run): it is read again, then given up for "another process"."""
     for attempt in range(tries):
         fh.seek(0)
         text = fh.read().strip()
-        if text.startswith("pid ") and text[4:].isdigit() and not _alive(int(text[4:])):
-            if attempt < tries - 1:
-                time.sleep(pause_s)
-            continue
-        return text or "another process"
+        dead = text.startswith("pid ") and text[4:].isdigit() and not _alive(int(text[4:]))
+        if text and not dead:
+            return text
+        if attempt < tries - 1:
+            time.sleep(pause_s)
     return "another process"
 
 
