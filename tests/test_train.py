@@ -153,6 +153,23 @@ def test_pairing_policy() -> None:
     assert any(b >= 6 for b in partners_of_0) and any(b < 6 for b in partners_of_0)
 
 
+def test_photo_anchors_add_one_cross_pair_per_photo() -> None:
+    crop_labels = torch.tensor([0, 0, 0, 1, 1, 2])
+    photo_labels = torch.tensor([0, 0, 1])  # pool indices 6, 7 (class 0) and 8 (class 1)
+    g = torch.Generator().manual_seed(0)
+    pairs = epoch_pairs(crop_labels, photo_labels, 3, 0.0, g, photo_anchors=True)
+    assert sorted(pairs.first.tolist()) == list(range(9))  # every crop and photo anchors once
+    pool_labels = torch.cat([crop_labels, photo_labels])
+    for a, b, y in zip(
+        pairs.first.tolist(), pairs.second.tolist(), pairs.labels.tolist(), strict=True
+    ):
+        assert y == int(pool_labels[a]) == int(pool_labels[b])
+        assert b < 6  # photos pair with robot crops; at p_cross 0 crops keep robot partners
+    assert any(a >= 6 for a in pairs.first[:6].tolist())  # photo anchors are mixed in, not last
+    without = epoch_pairs(crop_labels, photo_labels, 3, 0.0, g)
+    assert len(without) == 6
+
+
 def test_same_seed_gives_identical_weights(tiny_runs: tuple[TrainResult, TrainResult]) -> None:
     a, b = tiny_runs
     assert a.state_dict.keys() == b.state_dict.keys()
@@ -263,6 +280,7 @@ def test_trained_state_dict_loads_back(
 def test_paper_profile() -> None:
     cfg = TrainConfig.paper_profile(Path("simsiam.pth.tar"))
     assert (cfg.backbone, cfg.input_size, cfg.eval_size, cfg.epochs) == ("resnet50", 256, 224, 1000)
+    assert not cfg.photo_anchors and TrainConfig().photo_anchors
     assert cfg.effective_lr == pytest.approx(0.1)
     assert TrainConfig(batch_size=64).effective_lr == pytest.approx(0.2)
 

@@ -69,6 +69,12 @@ class TrainConfig(BaseModel):
         le=1,
         description="chance an anchor whose instance has photos gets a photo",
     )
+    photo_anchors: bool = Field(
+        default=True,
+        description="each training photo (at each scale) also anchors one cross pair per epoch "
+        "with a random robot crop of its instance (False: robot crops are the only anchors, as "
+        "in the authors' script)",
+    )
     photo_scales: tuple[Fraction, ...] = Field(
         default=PHOTO_SCALES,
         min_length=1,
@@ -121,7 +127,8 @@ class TrainConfig(BaseModel):
     ) -> TrainConfig:
         """The authors' released setting: ResNet-50 from the SimSiam ImageNet checkpoint, 256 px
         squashed (224 eval), batch 32 at lr 0.1, 1000 epochs, mixed precision on CUDA, fresh
-        augmentation through the whole network every step (no feature cache).
+        augmentation through the whole network every step (no feature cache), robot crops the
+        only pair anchors.
 
         The paper's text says batch 256 and lr 0.07 instead; at this project's linear scaling that
         is TrainConfig(..., batch_size=256, lr=0.07 * 32 / 256).
@@ -139,4 +146,5 @@ class TrainConfig(BaseModel):
             amp="auto",
             feature_cache="off",
             photo_scales=(1.0,),
+            photo_anchors=False,
         )

@@ -270,9 +270,14 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
 
         p_cross = config.p_cross if use_photos else 0.0
         epoch_batches = [
-            epoch_pairs(crop_labels, photo_labels, len(class_ids), p_cross, generator).batches(
-                config.batch_size
-            )
+            epoch_pairs(
+                crop_labels,
+                photo_labels,
+                len(class_ids),
+                p_cross,
+                generator,
+                photo_anchors=config.photo_anchors and use_photos,
+            ).batches(config.batch_size)
             for _ in range(config.epochs)
         ]
         cache_bytes, cache_s = 0, 0.0

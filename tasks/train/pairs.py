@@ -6,6 +6,11 @@ with probability p_cross (a cross pair); otherwise the partner is a random *diff
 crop of the same instance (a robot pair), or the crop itself, augmented independently, when the
 instance has a single crop. The authors' script uses p_cross = 1, so instances with photos never
 get robot pairs; SimView is p_cross = 0.
+
+With photo anchors every training photo also anchors one cross pair per epoch, partnered with a
+random robot crop of its instance. Crop anchors alone give an object as many cross pairs as the
+map cut crops of it, so a target seen in one or two frames was barely trained across domains;
+photo anchors give every target the same number of cross pairs on top.
 """
 
 from __future__ import annotations
@@ -47,6 +52,7 @@ def epoch_pairs(
     n_classes: int,
     p_cross: float,
     generator: torch.Generator,
+    photo_anchors: bool = False,
 ) -> Pairs:
     n_crops = len(crop_labels)
     crops_of = _members(crop_labels, n_classes)
@@ -67,4 +73,21 @@ def epoch_pairs(
             continue
         others = crops[crops != a]
         partners[i] = others[int(picks[i] * len(others))]
-    return Pairs(anchors, partners, crop_labels[anchors])
+    labels = crop_labels[anchors]
+    if not photo_anchors or not len(photo_labels):
+        return Pairs(anchors, partners, labels)
+    # each photo also anchors one cross pair with a random robot crop of its instance
+    photo_idx = torch.arange(len(photo_labels)) + n_crops
+    photo_picks = torch.rand(len(photo_labels), generator=generator)
+    photo_partners = torch.stack(
+        [
+            crops_of[int(y)][int(u * len(crops_of[int(y)]))]
+            for y, u in zip(photo_labels.tolist(), photo_picks.tolist(), strict=True)
+        ]
+    )
+    order = torch.randperm(n_crops + len(photo_labels), generator=generator)
+    return Pairs(
+        torch.cat([anchors, photo_idx])[order],
+        torch.cat([partners, photo_partners])[order],
+        torch.cat([labels, photo_labels])[order],
+    )
