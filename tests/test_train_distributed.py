@@ -93,8 +93,16 @@ def two_process_run(warehouse: Path) -> dict[str, Any]:
     """What `bridgenav train --method crossia_dann --epochs 1 --input-size 32 --nproc 2` runs
     (without starting Prefect's server for it)."""
     # float32 cache: bfloat16 rounding depends on how each rank's batches fall, which would
-    # hide the float-rounding agreement with one process that the test below checks
-    overrides = {"epochs": 1, "input_size": 32, "cache_precision": "float32"}
+    # hide the float-rounding agreement with one process that the test below checks. Crop
+    # anchors only: with photo anchors (119 pairs an epoch) the two runs measured 5e-3 (CrossIA)
+    # and 1e-2 (with DANN) of the weights' movement apart, near the 5e-2 of a sharding bug, while
+    # one step of them agrees to within 8e-6 of each weight tensor's norm
+    overrides = {
+        "epochs": 1,
+        "input_size": 32,
+        "cache_precision": "float32",
+        "photo_anchors": False,
+    }
     return train_task.fn(warehouse, ENV, "crossia_dann", None, "none", overrides, 0, False, 2)
 
 
