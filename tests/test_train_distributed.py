@@ -96,7 +96,7 @@ def two_process_run(warehouse: Path) -> dict[str, Any]:
     # hide the float-rounding agreement with one process that the test below checks. Crop
     # anchors only: with photo anchors (119 pairs an epoch) the two runs measured 5e-3 (CrossIA)
     # and 1e-2 (with DANN) of the weights' movement apart, near the 5e-2 of a sharding bug, while
-    # one step of them agrees to within 8e-6 of each weight tensor's norm
+    # one step of them agrees to within 8e-6 of each encoder weight tensor's norm
     overrides = {
         "epochs": 1,
         "input_size": 32,

@@ -276,7 +276,7 @@ def train_encoder(data: TrainData, config: TrainConfig, progress: bool = False) 
                 len(class_ids),
                 p_cross,
                 generator,
-                photo_anchors=config.photo_anchors and use_photos,
+                photo_anchors=config.photo_anchors,
             ).batches(config.batch_size)
             for _ in range(config.epochs)
         ]

@@ -46,6 +46,11 @@ def _members(labels: torch.Tensor, n_classes: int, offset: int = 0) -> list[torc
     return [torch.nonzero(labels == c).flatten() + offset for c in range(n_classes)]
 
 
+def _member(members: torch.Tensor, u: float | torch.Tensor) -> torch.Tensor:
+    """The member that a uniform draw u in [0, 1) picks."""
+    return members[int(u * len(members))]
+
+
 def epoch_pairs(
     crop_labels: torch.Tensor,
     photo_labels: torch.Tensor,
@@ -65,14 +70,14 @@ def epoch_pairs(
         y = int(crop_labels[a])
         photos = photos_of[y]
         if len(photos) and draws[i] < p_cross:
-            partners[i] = photos[int(picks[i] * len(photos))]
+            partners[i] = _member(photos, picks[i])
             continue
         crops = crops_of[y]
         if len(crops) == 1:
             partners[i] = a
             continue
         others = crops[crops != a]
-        partners[i] = others[int(picks[i] * len(others))]
+        partners[i] = _member(others, picks[i])
     labels = crop_labels[anchors]
     if not photo_anchors or not len(photo_labels):
         return Pairs(anchors, partners, labels)
@@ -81,7 +86,7 @@ def epoch_pairs(
     photo_picks = torch.rand(len(photo_labels), generator=generator)
     photo_partners = torch.stack(
         [
-            crops_of[int(y)][int(u * len(crops_of[int(y)]))]
+            _member(crops_of[y], u)
             for y, u in zip(photo_labels.tolist(), photo_picks.tolist(), strict=True)
         ]
     )
