@@ -184,7 +184,7 @@ def ingest(
 
 def _parse_sets(values: list[str] | None) -> dict[str, dict[str, Any]]:
     """``--set segment.min_segment_area_px=200`` -> {"segment": {"min_segment_area_px": 200}}."""
-    out: dict[str, dict[str, Any]] = {"segment": {}, "map": {}, "crops": {}}
+    out: dict[str, dict[str, Any]] = {"poses": {}, "segment": {}, "map": {}, "crops": {}}
     for item in values or []:
         key, sep, raw = item.partition("=")
         stage, dot, name = key.partition(".")
@@ -248,7 +248,7 @@ def run(
         typer.Option(
             "--set",
             help="Stage parameter, e.g. segment.min_segment_area_px=200 "
-            "(stages: segment, map, crops; repeatable).",
+            "(stages: poses, segment, map, crops; repeatable).",
         ),
     ] = None,
     force: Annotated[
@@ -277,6 +277,7 @@ def run(
         options={"max_frames": max_frames} if max_frames else {},
         pose_method=pose_method,
         deblur=deblur,
+        pose_params=sets["poses"],
         segment_params=sets["segment"],
         map_params=sets["map"],
         crop_params=sets["crops"],

@@ -47,6 +47,7 @@ class _Run:
 
     warehouse: WarehouseRoot
     deblur: str
+    pose_params: dict[str, Any]
     segment_params: dict[str, Any]
     map_params: dict[str, Any]
     crop_params: dict[str, Any]
@@ -66,6 +67,7 @@ def run_flow(
     options: dict[str, Any] | None = None,
     pose_method: str = "auto",
     deblur: str = "none",
+    pose_params: dict[str, Any] | None = None,
     segment_params: dict[str, Any] | None = None,
     map_params: dict[str, Any] | None = None,
     crop_params: dict[str, Any] | None = None,
@@ -80,6 +82,7 @@ def run_flow(
     run = _Run(
         warehouse,
         deblur,
+        pose_params or {},
         segment_params or {},
         map_params or {},
         crop_params or {},
@@ -107,6 +110,7 @@ def _run(run: _Run, logs: list[LogEntry], options: dict[str, Any], pose_method: 
             pose_method,
             run.force("poses"),
             run.progress,
+            run.pose_params,
             return_state=False,
             wait_for=[ingested[e.log_id]],
         )

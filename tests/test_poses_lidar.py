@@ -97,6 +97,10 @@ def test_auto_uses_lidar_and_tracks_the_camera(sim: tuple[pa.Table, pa.Table, np
     assert report.method == "kiss_icp_lidar" and report.n_frames == frames.num_rows
     assert set(poses.column("source").to_pylist()) == {"kiss_icp_lidar"}
     assert evaluate_ate(poses, truth) < 0.05
+    # a level arc: snapped onto the plane of the arc, whose normal the turns give
+    assert report.planar_snapped and report.planar_fit is not None
+    assert report.planar_fit.normal_source == "rotation axes"
+    assert abs(report.planar_fit.normal[1]) > 0.999  # the LiDAR's z axis is the camera's -y
     again, _ = estimate_poses(frames, scans, PoseConfig(), "fp")
     assert again.equals(poses)
 

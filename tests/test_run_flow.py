@@ -7,6 +7,7 @@ from pathlib import Path
 import cv2
 import pytest
 from conftest import require_data
+from pydantic import ValidationError
 
 from flows.run import forced, run_flow
 from tasks.logs.fixtures import sevenscenes_to_log
@@ -60,6 +61,25 @@ def test_run_caches_every_stage_and_reruns_only_downstream_of_a_change(
     }
     assert changed["maps"]["kitchen"]["map_version"] != first["maps"]["kitchen"]["map_version"]
 
+    # a pose parameter (`--set poses.planar=off`) re-runs poses and everything after them
+    replanned = run_flow(
+        warehouse=tmp_path,
+        logs=[kitchen_log],
+        pose_params={"planar": "off"},
+        segment_params={"min_segment_area_px": 400},
+        progress=False,
+    )
+    assert _cached(replanned) == {
+        "ingest": True,
+        "poses": False,
+        "segment": False,
+        "map": False,
+        "crops": False,
+    }
+    with pytest.raises(ValidationError, match="planr"):
+        run_flow(warehouse=tmp_path, logs=[kitchen_log], pose_params={"planr": "off"},
+                 progress=False)
+
     con = connect(tmp_path)
     try:
         n_frames = con.execute("SELECT count(*) FROM frames").fetchone()
@@ -72,7 +92,7 @@ def test_run_caches_every_stage_and_reruns_only_downstream_of_a_change(
     assert n_frames == (45,)
     assert by_source == [("odometry",)] or by_source == [("tf",)]
     done = dict(statuses)
-    assert done["ingest"] == 1 and done["poses"] == 1 and done["segment"] == 2
+    assert done["ingest"] == 1 and done["poses"] == 2 and done["segment"] == 3
 
 
 def test_force_recomputes_a_stage_and_everything_after_it() -> None:

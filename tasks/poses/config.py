@@ -8,6 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 PoseMethod = Literal["auto", "odometry", "kiss_icp_lidar", "kiss_icp_depth", "rgbd_odometry"]
 RgbdMethod = Literal["hybrid", "point_to_plane", "intensity"]
+PlanarMode = Literal["auto", "on", "off"]
 
 
 class PoseError(Exception):
@@ -98,6 +99,30 @@ class PoseConfig(BaseModel):
     kiss_fixed_threshold_m: float | None = Field(
         default=None, gt=0,
         description="KISS-ICP correspondence threshold; None uses its adaptive threshold.",
+    )
+    planar: PlanarMode = Field(
+        default="auto",
+        description="Snap an estimated trajectory onto planar motion (a wheeled robot on one "
+        "floor; see tasks/poses/planar.py): 'auto' for a KISS-ICP LiDAR track that travelled "
+        "planar_min_travel_m and is within planar_max_offset_m and planar_max_tilt_deg of "
+        "planar motion already (a handheld sensor is not), 'on' for any estimated track, "
+        "'off' never. "
+        "The floor normal is the odometry frame's z axis when the log has odometry, else the "
+        "trajectory's common rotation axis. The log's own poses ('odometry') are never changed.",
+    )
+    planar_min_travel_m: float = Field(
+        default=1.0, ge=0,
+        description="'auto' snaps only tracks at least this long (a short clip looks planar "
+        "whatever carries the sensor).",
+    )
+    planar_max_offset_m: float = Field(
+        default=0.1, gt=0,
+        description="'auto' snaps only when no camera position is further than this from the "
+        "plane of motion.",
+    )
+    planar_max_tilt_deg: float = Field(
+        default=3.0, gt=0,
+        description="... and 95 % of the poses lose less than this rotation when snapped.",
     )
     threads: int = Field(
         default=1, ge=1,

@@ -15,6 +15,7 @@ from tasks.poses.frames_io import log_name, sorted_frames
 from tasks.poses.kiss_icp_depth import track_depth_kiss
 from tasks.poses.kiss_icp_lidar import track_lidar
 from tasks.poses.odometry import odometry_gap_problem, odometry_poses
+from tasks.poses.planar import PlanarFit, snap_to_plane
 from tasks.poses.rgbd_odometry import track_rgbd
 from tasks.transforms import ate_rmse, matrix_to_pose7, pose7_to_matrix
 
@@ -33,6 +34,8 @@ class PoseReport:
     frames_per_s: float
     n_failed_steps: int
     ate_m: float | None = None
+    planar_fit: PlanarFit | None = None
+    planar_snapped: bool = False
 
 
 def resolve_method(frames: pa.Table, scans: pa.Table, config: PoseConfig) -> PoseMethod:
@@ -54,6 +57,37 @@ def anchor_to_odometry(frames: pa.Table, first_t_cam: F64) -> F64:
         if p is not None:
             return pose7_to_matrix(p) @ np.linalg.inv(first_t_cam[i]) @ first_t_cam
     return first_t_cam
+
+
+def travelled_m(poses: F64) -> float:
+    return float(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1).sum())
+
+
+def planar_poses(
+    frames: pa.Table, poses: F64, method: PoseMethod, config: PoseConfig
+) -> tuple[F64, PlanarFit | None, bool]:
+    """An estimated trajectory snapped onto planar motion as ``config.planar`` says, the fit,
+    and whether it was snapped. 'auto' considers LiDAR tracks only: a camera tracked by itself
+    may be handheld, and a short handheld clip can look planar."""
+    if config.planar == "off" or method == "odometry":
+        return poses, None, False
+    if config.planar == "auto" and (
+        method != "kiss_icp_lidar" or travelled_m(poses) < config.planar_min_travel_m
+    ):
+        return poses, None, False
+    has_odometry = any(p is not None for p in frames.column("odom_pose").to_pylist())
+    found = snap_to_plane(poses, np.array([0.0, 0.0, 1.0]) if has_odometry else None)
+    if found is None:
+        if config.planar == "on":
+            raise PoseError(f"log {log_name(frames)}: planar 'on' but the trajectory does not "
+                            "fix a plane of motion (it hardly turns and moves along a line)")
+        return poses, None, False
+    snapped, fit = found
+    within = (fit.max_offset_m <= config.planar_max_offset_m
+              and fit.tilt_p95_deg <= config.planar_max_tilt_deg)
+    if config.planar == "on" or within:
+        return snapped, fit, True
+    return poses, fit, False
 
 
 def _estimate(
@@ -88,10 +122,12 @@ def estimate_poses(
     frames = sorted_frames(frames)
     method = resolve_method(frames, scans, config)
     poses, sources, failed = _estimate(frames, scans, method, config, progress)
+    poses, fit, snapped = planar_poses(frames, poses, method, config)
     table = poses_table(frames, poses, sources, fingerprint)
     wall = time.perf_counter() - start
     report = PoseReport(method, frames.num_rows, round(wall, 3),
-                        round(frames.num_rows / wall, 2) if wall > 0 else float("inf"), failed)
+                        round(frames.num_rows / wall, 2) if wall > 0 else float("inf"), failed,
+                        planar_fit=fit, planar_snapped=snapped)
     return table, report
 
 

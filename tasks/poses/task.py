@@ -24,8 +24,10 @@ def poses_task(
     method: str,
     force: bool,
     progress: bool,
+    params: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    config = PoseConfig(method=method)  # type: ignore[arg-type]
+    """``params``: further PoseConfig fields (``--set poses.NAME=VALUE``)."""
+    config = PoseConfig(**{**(params or {}), "method": method})
     values = {"env_id": entry.env_id, "log_id": entry.log_id}
 
     def compute(fp: str) -> tuple[dict[str, Any], dict[str, Any]]:
