@@ -219,6 +219,57 @@ def test_instances_longer_than_the_limit_are_dropped_as_structure(
         assert span.max() * short.config.voxel_size <= 0.2 + 1e-9
 
 
+PATCH = ((0.3, 0.5), (0.15, 0.35))  # x and y range of a bare stretch of the table top
+
+
+def with_table_patch(labels: NDArray[np.int32], depth: NDArray[np.float32],
+                     pose: NDArray[np.float64]) -> NDArray[np.int32]:
+    """The labels with the table top inside PATCH as one more segment, as a segmentation that
+    cut a surface at a colour edge would give; it runs on flush with the table all round."""
+    fx, fy, cx, cy = INTRINSICS
+    v, u = np.mgrid[0:H, 0:W]
+    cam = np.stack([(u - cx) / fx * depth, (v - cy) / fy * depth, depth], axis=-1)
+    world = cam @ pose[:3, :3].T + pose[:3, 3]
+    (x0, x1), (y0, y1) = PATCH
+    inside = (depth > 0) & (np.abs(world[..., 2] - TABLE_TOP) < 0.005)
+    inside &= (world[..., 0] > x0) & (world[..., 0] < x1)
+    inside &= (world[..., 1] > y0) & (world[..., 1] < y1)
+    return np.where(inside & (labels == 0), labels.max(initial=0) + 1, labels).astype(np.int32)
+
+
+def test_a_patch_cut_out_of_a_surface_is_dropped_but_objects_stay(
+    scene: Scene, frames: list[Frame]
+) -> None:
+    maps = {}
+    for rule in (None, 0.2):
+        rng = np.random.default_rng(0)
+        m = InstanceMap(MapConfig(min_outline_steps=rule))
+        for labels, depth, pose in frames:
+            m.integrate(with_table_patch(corrupt(labels, rng), depth, pose), depth, INTRINSICS,
+                        pose)
+        m.finalize()
+        maps[rule] = m
+
+    def patch_instances(m: InstanceMap) -> list[int]:
+        (x0, x1), (y0, y1) = PATCH
+        return [s.instance_id for s in m.instances()
+                if x0 < s.centroid[0] < x1 and y0 < s.centroid[1] < y1]
+
+    everything = maps[None]
+    patch = patch_instances(everything)
+    assert len(patch) == 1  # without the rule the patch is an "object"
+    assert set(gt_to_instance(scene, everything)) == set(scene.object_points)
+    shares = everything.outline_step_share()
+    objects = [v for i, v in shares.items() if i != patch[0]]
+    # flush all round, though the table's depth grows fast at the camera's grazing angle
+    assert shares[patch[0]] == 0.0
+    assert all(v is not None and v > 0.3 for v in objects), shares
+    dropped = maps[0.2]
+    assert patch_instances(dropped) == []
+    assert set(gt_to_instance(scene, dropped)) == set(scene.object_points)
+    assert len(dropped.instances()) == len(everything.instances()) - 1
+
+
 def test_segment_ids_map_to_one_instance_per_object(frames: list[Frame]) -> None:
     rng = np.random.default_rng(1)
     m = InstanceMap(MapConfig())

@@ -69,6 +69,19 @@ class MapConfig(BaseModel):
         " that every frame cut at the same depth step, such as a doll's head and body), as long"
         " as the joined instance stays within max_instance_extent_m; None keeps them apart",
     )
+    min_outline_steps: float | None = Field(
+        default=0.2,
+        ge=0,
+        le=1,
+        description="finalize() drops instances whose segments' outlines were depth steps (the"
+        " measured depth just outside lies more than outline_step_m beyond the segment's surface"
+        " carried on across the outline) at fewer than this share of the outline samples:"
+        " pieces cut out of walls and furniture run on flush all round, objects stand out from"
+        " what is behind them; None keeps every instance",
+    )
+    outline_step_m: float = Field(
+        default=0.03, gt=0, description="depth step that counts as an outline standing out, metres"
+    )
     merge_min_frames: int = Field(
         default=1000, ge=1, description="co-occurring frames after which two instances are merged"
     )

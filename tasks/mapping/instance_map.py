@@ -43,6 +43,10 @@ F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
 Intrinsics = tuple[float, float, float, float]
 
+#: How far outside a segment (full-resolution pixels) its outline is sampled: past the mixed
+#: depth of the edge pixels themselves.
+OUTLINE_GAP_PX = 6
+
 
 @dataclass(frozen=True)
 class InstanceSummary:
@@ -64,6 +68,7 @@ class InstanceMap:
         self._point_sums: F64 = np.empty((0, 3), dtype=np.float64)
         self._point_counts: I32 = np.empty(0, dtype=np.int32)
         self._observations: dict[int, int] = {}
+        self._outline: dict[int, I64] = {}  # instance -> [depth steps, flush] outline samples
         self._class_names: dict[int, str | None] = {}
         self._co_occurrence: dict[tuple[int, int], int] = {}
         self._merged_into: dict[int, int] = {}
@@ -95,6 +100,7 @@ class InstanceMap:
         for seg, inst in assignment.items():
             lut[seg] = inst
         self._vote(keys, points, lut[segs])
+        self._count_outline(labels, depth_m, assignment)
         self._merge_co_occurring()
         return {seg: self._canonical(inst) for seg, inst in assignment.items()}
 
@@ -164,10 +170,47 @@ class InstanceMap:
             self._observations[inst] += 1
         return assignment
 
+    def _count_outline(
+        self, labels: NDArray[np.integer], depth_m: NDArray[np.floating], assignment: dict[int, int]
+    ) -> None:
+        """Sample each segment's outline: just outside it, is the measured depth further than the
+        segment's own surface carried on across the outline (it stands out in front of what is
+        behind it), or about there (a surface the segmentation cut)? The surface is carried on
+        in inverse depth, which is linear across the image for a plane, so a table seen at a
+        grazing angle is flush however fast its depth grows. Samples where something nearer
+        covers the outline count as neither. Counted for the segment's instance."""
+        if not assignment:
+            return
+        cfg = self.config
+        s = cfg.pixel_stride
+        segs = np.asarray(labels[::s, ::s], dtype=np.int64)
+        depth = np.asarray(depth_m[::s, ::s], dtype=np.float64)
+        n = int(segs.max(initial=0)) + 1
+        steps, flush = np.zeros(n), np.zeros(n)
+        g = max(1, round(OUTLINE_GAP_PX / s))
+        h, w = segs.shape
+        padded_segs, padded_depth = np.pad(segs, g), np.pad(depth, g)
+        for dy, dx in ((0, g), (0, -g), (g, 0), (-g, 0)):
+            out_segs = padded_segs[g + dy : g + dy + h, g + dx : g + dx + w]
+            out_depth = padded_depth[g + dy : g + dy + h, g + dx : g + dx + w]
+            in_segs = padded_segs[g - dy : g - dy + h, g - dx : g - dx + w]
+            in_depth = padded_depth[g - dy : g - dy + h, g - dx : g - dx + w]
+            edge = (segs > 0) & (out_segs != segs) & (in_segs == segs)
+            edge &= (depth > 0) & (out_depth > 0) & (in_depth > 0)
+            carried = 2.0 / depth[edge] - 1.0 / in_depth[edge]
+            expected = np.where(carried > 0, 1.0 / np.maximum(carried, 1e-9), np.inf)
+            diff = out_depth[edge] - expected
+            seg = segs[edge]
+            steps += np.bincount(seg, weights=diff > cfg.outline_step_m, minlength=n)
+            flush += np.bincount(seg, weights=np.abs(diff) <= cfg.outline_step_m, minlength=n)
+        for seg_id, inst in assignment.items():
+            self._outline[inst] += np.array([steps[seg_id], flush[seg_id]], dtype=np.int64)
+
     def _new_instance(self) -> int:
         inst = self._next_id
         self._next_id += 1
         self._observations[inst] = 0
+        self._outline[inst] = np.zeros(2, dtype=np.int64)
         self._class_names[inst] = None
         return inst
 
@@ -240,6 +283,7 @@ class InstanceMap:
     def _merge(self, keep: int, drop: int) -> None:
         self._labels[self._labels == drop] = keep
         self._observations[keep] += self._observations.pop(drop)
+        self._outline[keep] += self._outline.pop(drop)
         self._class_names.pop(drop)
         for old, target in list(self._merged_into.items()):
             if target == drop:
@@ -273,6 +317,8 @@ class InstanceMap:
             survivors = self._join_touching(
                 labelled, survivors, self.config.merge_touching_contact
             )
+        if self.config.min_outline_steps is not None:
+            survivors = [i for i in survivors if self._stands_out(i, self.config.min_outline_steps)]
         renumber = np.zeros(self._next_id, dtype=np.int32)
         renumber[survivors] = np.arange(1, len(survivors) + 1, dtype=np.int32)
         new_labels = np.where(labelled, renumber[self._labels], 0)
@@ -280,6 +326,7 @@ class InstanceMap:
         self._keys, self._labels, self._conf = self._keys[keep], new_labels[keep], self._conf[keep]
         self._point_sums, self._point_counts = self._point_sums[keep], self._point_counts[keep]
         self._observations = {int(renumber[i]): self._observations[i] for i in survivors}
+        self._outline = {int(renumber[i]): self._outline[i] for i in survivors}
         self._class_names = {int(renumber[i]): self._class_names[i] for i in survivors}
         self._co_occurrence = {}
         self._merged_into.clear()
@@ -299,8 +346,22 @@ class InstanceMap:
             if inst != into:
                 target[inst] = into
                 self._observations[into] += self._observations[inst]
+                self._outline[into] += self._outline[inst]
         self._labels = np.where(alive, target[self._labels], self._labels).astype(np.int32)
         return [inst for inst in survivors if joins.get(inst, inst) == inst]
+
+    def _stands_out(self, inst: int, min_share: float) -> bool:
+        """Whether at least ``min_share`` of the instance's outline samples are depth steps
+        (an instance with no outline sample with valid depth on both sides is kept)."""
+        steps, flush = (int(x) for x in self._outline[inst])
+        return steps + flush == 0 or steps >= min_share * (steps + flush)
+
+    def outline_step_share(self) -> dict[int, float | None]:
+        """Per instance, the share of its outline samples that were depth steps."""
+        return {
+            i: (float(o[0]) / float(o.sum()) if o.sum() else None)
+            for i, o in sorted(self._outline.items())
+        }
 
     def _in_largest_cluster(self, labelled: NDArray[np.bool_]) -> NDArray[np.bool_]:
         """Mask of the labelled voxels lying in their instance's largest spatial cluster: stray
@@ -437,6 +498,7 @@ class InstanceMap:
         ids = np.asarray(arrays["summary_ids"]).tolist()
         obs = np.asarray(arrays["summary_observations"]).tolist()
         m._observations = dict(zip(ids, obs, strict=True))
+        m._outline = {i: np.zeros(2, dtype=np.int64) for i in ids}
         m._class_names = dict.fromkeys(ids)
         m._next_id = max(ids, default=0) + 1
         return m
