@@ -48,6 +48,20 @@ Intrinsics = tuple[float, float, float, float]
 OUTLINE_GAP_PX = 6
 
 
+def _outline_views(
+    image: NDArray[np.generic], g: int
+) -> list[tuple[NDArray[np.generic], NDArray[np.generic], NDArray[np.generic]]]:
+    """(pixel, the pixel g further out, the pixel g further in) as aligned views of an image,
+    for each of the four directions an outline can face."""
+    mid, ahead, behind = slice(g, -g), slice(2 * g, None), slice(None, -2 * g)
+    return [
+        (image[:, mid], image[:, ahead], image[:, behind]),
+        (image[:, mid], image[:, behind], image[:, ahead]),
+        (image[mid, :], image[ahead, :], image[behind, :]),
+        (image[mid, :], image[behind, :], image[ahead, :]),
+    ]
+
+
 @dataclass(frozen=True)
 class InstanceSummary:
     instance_id: int
@@ -185,26 +199,26 @@ class InstanceMap:
         s = cfg.pixel_stride
         segs = np.asarray(labels[::s, ::s], dtype=np.int64)
         depth = np.asarray(depth_m[::s, ::s], dtype=np.float64)
-        n = int(segs.max(initial=0)) + 1
-        steps, flush = np.zeros(n), np.zeros(n)
         g = max(1, round(OUTLINE_GAP_PX / s))
-        h, w = segs.shape
-        padded_segs, padded_depth = np.pad(segs, g), np.pad(depth, g)
-        for dy, dx in ((0, g), (0, -g), (g, 0), (-g, 0)):
-            out_segs = padded_segs[g + dy : g + dy + h, g + dx : g + dx + w]
-            out_depth = padded_depth[g + dy : g + dy + h, g + dx : g + dx + w]
-            in_segs = padded_segs[g - dy : g - dy + h, g - dx : g - dx + w]
-            in_depth = padded_depth[g - dy : g - dy + h, g - dx : g - dx + w]
-            edge = (segs > 0) & (out_segs != segs) & (in_segs == segs)
-            edge &= (depth > 0) & (out_depth > 0) & (in_depth > 0)
-            carried = 2.0 / depth[edge] - 1.0 / in_depth[edge]
+        if min(segs.shape) <= 2 * g:
+            return
+        codes = []
+        for (seg, seg_out, seg_in), (d, d_out, d_in) in zip(
+            _outline_views(segs, g), _outline_views(depth, g), strict=True
+        ):
+            edge = (seg > 0) & (seg_out != seg) & (seg_in == seg)
+            edge &= (d > 0) & (d_out > 0) & (d_in > 0)
+            carried = 2.0 / d[edge] - 1.0 / d_in[edge]
             expected = np.where(carried > 0, 1.0 / np.maximum(carried, 1e-9), np.inf)
-            diff = out_depth[edge] - expected
-            seg = segs[edge]
-            steps += np.bincount(seg, weights=diff > cfg.outline_step_m, minlength=n)
-            flush += np.bincount(seg, weights=np.abs(diff) <= cfg.outline_step_m, minlength=n)
+            diff = d_out[edge] - expected
+            step, flush = diff > cfg.outline_step_m, np.abs(diff) <= cfg.outline_step_m
+            counted = step | flush
+            codes.append(seg[edge][counted] * 2 + step[counted])
+        counts = np.bincount(np.concatenate(codes), minlength=2 * (int(segs.max()) + 1))
         for seg_id, inst in assignment.items():
-            self._outline[inst] += np.array([steps[seg_id], flush[seg_id]], dtype=np.int64)
+            self._outline[inst] += np.array(
+                [counts[2 * seg_id + 1], counts[2 * seg_id]], dtype=np.int64
+            )
 
     def _new_instance(self) -> int:
         inst = self._next_id
