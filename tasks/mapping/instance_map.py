@@ -10,6 +10,7 @@ mean of the segment points in it, so masks can be rendered tighter than whole vo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,9 +49,10 @@ Intrinsics = tuple[float, float, float, float]
 OUTLINE_GAP_PX = 6
 
 
-def _outline_views(
-    image: NDArray[np.generic], g: int
-) -> list[tuple[NDArray[np.generic], NDArray[np.generic], NDArray[np.generic]]]:
+_Image = TypeVar("_Image", I64, F64)
+
+
+def _outline_views(image: _Image, g: int) -> list[tuple[_Image, _Image, _Image]]:
     """(pixel, the pixel g further out, the pixel g further in) as aligned views of an image,
     for each of the four directions an outline can face."""
     mid, ahead, behind = slice(g, -g), slice(2 * g, None), slice(None, -2 * g)
