@@ -62,20 +62,10 @@ def test_run_caches_every_stage_and_reruns_only_downstream_of_a_change(
     assert changed["maps"]["kitchen"]["map_version"] != first["maps"]["kitchen"]["map_version"]
 
     # a pose parameter (`--set poses.planar=off`) re-runs poses and everything after them
-    replanned = run_flow(
-        warehouse=tmp_path,
-        logs=[kitchen_log],
-        pose_params={"planar": "off"},
-        segment_params={"min_segment_area_px": 400},
-        progress=False,
-    )
-    assert _cached(replanned) == {
-        "ingest": True,
-        "poses": False,
-        "segment": False,
-        "map": False,
-        "crops": False,
-    }
+    replanned = run_flow(warehouse=tmp_path, logs=[kitchen_log], pose_params={"planar": "off"},
+                         segment_params={"min_segment_area_px": 400}, progress=False)
+    after_poses = ("poses", "segment", "map", "crops")
+    assert _cached(replanned) == {"ingest": True} | dict.fromkeys(after_poses, False)
     with pytest.raises(ValidationError, match="planr"):
         run_flow(warehouse=tmp_path, logs=[kitchen_log], pose_params={"planr": "off"},
                  progress=False)
