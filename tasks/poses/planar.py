@@ -1,11 +1,11 @@
 """Ground robots drive on one floor: put an estimated trajectory back onto its plane of motion.
 
 A scan matcher estimates six degrees of freedom, so a wheeled robot's trajectory comes out with
-small spurious roll and pitch (on the demo world about 0.6 deg, which moves a surface 2 m away
-by 2 cm, a whole map voxel). When a rigidly mounted camera moves in a plane, every pose relative
-to the first is a rotation about one axis (the floor normal, in the first camera's frame) and a
-translation perpendicular to it. Snapping keeps each pose's rotation about that axis (its yaw)
-and its in-plane translation, and drops the rest.
+small spurious roll and pitch (on the demo world a median rotation error of 0.8 deg, which moves
+a surface 2 m away by about 2 cm, a whole map voxel). When a rigidly mounted camera moves in a
+plane, every pose relative to the first is a rotation about one axis (the floor normal, in the
+first camera's frame) and a translation perpendicular to it. Snapping keeps each pose's
+rotation about that axis (its yaw) and its in-plane translation, and drops the rest.
 """
 
 from __future__ import annotations
