@@ -41,28 +41,16 @@ def _look_at(eye: NDArray[np.float64], target: NDArray[np.float64]) -> NDArray[n
     return pose
 
 
-@pytest.fixture(scope="module")
-def tabletop() -> Tabletop:
-    """A 2 m table top (z = 0) with boxes, cylinders and a flat book, seen from 0.8 m above."""
+def _render(
+    meshes: list[tuple[Any, tuple[int, int, int]]], pose: NDArray[np.float64]
+) -> tuple[NDArray[np.uint8], NDArray[np.float32], NDArray[np.int32]]:
+    """Colour (flat colours plus noise), z-depth (1 mm noise, 0 where no mesh is hit) and the
+    index of the mesh seen at each pixel (the first mesh's pixels and misses are 0)."""
     from tasks.o3d import o3d
 
-    legacy = o3d.geometry.TriangleMesh
-    table = legacy.create_box(2.0, 2.0, 0.05).translate((-1.0, -0.6, -0.05))
-    objects = [
-        (legacy.create_box(0.2, 0.15, 0.25).translate((-0.05, 0.35, 0.0)), (200, 40, 40)),
-        (legacy.create_cylinder(0.05, 0.12).translate((-0.35, 0.2, 0.06)), (40, 60, 200)),
-        (legacy.create_box(0.08, 0.08, 0.3).translate((0.3, 0.15, 0.0)), (230, 230, 230)),
-        (legacy.create_cylinder(0.04, 0.1).translate((0.15, -0.05, 0.05)), (30, 30, 30)),
-        (legacy.create_box(0.22, 0.28, 0.015).translate((-0.3, -0.2, 0.0)), (120, 30, 140)),
-    ]
     scene = o3d.t.geometry.RaycastingScene()
-    colours = [np.array((170, 120, 70))]
-    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(table))
-    for mesh, colour in objects:
+    for mesh, _ in meshes:
         scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
-        colours.append(np.array(colour))
-
-    pose = _look_at(np.array([0.0, -0.9, 0.8]), np.array([0.0, 0.15, 0.0]))
     fx, fy, cx, cy = INTRINSICS
     v, u = np.mgrid[0 : SHAPE[0], 0 : SHAPE[1]].astype(np.float64)
     rays_cam = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], axis=-1)
@@ -77,9 +65,37 @@ def tabletop() -> Tabletop:
     depth = np.where(missed, 0.0, depth).astype(np.float32)
     rng = np.random.default_rng(0)
     depth += np.where(missed, 0, rng.normal(0, 0.001, depth.shape)).astype(np.float32)
-    palette = np.stack(colours)
+    palette = np.stack([np.array(colour) for _, colour in meshes])
     rgb = np.clip(palette[ids] + rng.normal(0, 4, (*SHAPE, 3)), 0, 255).astype(np.uint8)
-    object_ids = np.where(missed, 0, ids).astype(np.int32)
+    return rgb, depth, np.where(missed, 0, ids).astype(np.int32)
+
+
+def _box(
+    lo: tuple[float, float, float], hi: tuple[float, float, float]
+) -> Any:
+    from tasks.o3d import o3d
+
+    size = np.subtract(hi, lo)
+    return o3d.geometry.TriangleMesh.create_box(*size).translate(lo)
+
+
+@pytest.fixture(scope="module")
+def tabletop() -> Tabletop:
+    """A 2 m table top (z = 0) with boxes, cylinders and a flat book, seen from 0.8 m above."""
+    from tasks.o3d import o3d
+
+    legacy = o3d.geometry.TriangleMesh
+    table = legacy.create_box(2.0, 2.0, 0.05).translate((-1.0, -0.6, -0.05))
+    objects = [
+        (legacy.create_box(0.2, 0.15, 0.25).translate((-0.05, 0.35, 0.0)), (200, 40, 40)),
+        (legacy.create_cylinder(0.05, 0.12).translate((-0.35, 0.2, 0.06)), (40, 60, 200)),
+        (legacy.create_box(0.08, 0.08, 0.3).translate((0.3, 0.15, 0.0)), (230, 230, 230)),
+        (legacy.create_cylinder(0.04, 0.1).translate((0.15, -0.05, 0.05)), (30, 30, 30)),
+        (legacy.create_box(0.22, 0.28, 0.015).translate((-0.3, -0.2, 0.0)), (120, 30, 140)),
+    ]
+    meshes = [(table, (170, 120, 70)), *objects]
+    pose = _look_at(np.array([0.0, -0.9, 0.8]), np.array([0.0, 0.15, 0.0]))
+    rgb, depth, object_ids = _render(meshes, pose)
     return Tabletop(rgb, depth, object_ids, len(objects), pose)
 
 
@@ -118,6 +134,56 @@ def test_objects_stay_whole_with_holes_in_their_depth(tabletop: Tabletop) -> Non
         counts = np.bincount(labels[seen])
         counts[0] = 0
         assert counts.max() / seen.sum() >= 0.7, f"object {obj}: {counts.max() / seen.sum():.2f}"
+
+
+def _shelf_with_bottle(
+    bottle_colour: tuple[int, int, int],
+) -> tuple[NDArray[np.uint8], NDArray[np.float32], NDArray[np.bool_], NDArray[np.float64]]:
+    """A red open cabinet seen from 1.6 m at 0.8 m height, a bottle standing on the front edge
+    of a board above the camera: the bottle's front is flush with the board's, so no depth step
+    or crease parts them. Returns colour, depth, the bottle's pixels and the camera pose."""
+    from tasks.o3d import o3d
+
+    red = (190, 40, 40)
+    cabinet = [
+        _box((-0.45, 0.15, 0.0), (0.45, 0.17, 1.4)),  # back
+        _box((-0.47, -0.15, 0.0), (-0.45, 0.17, 1.4)),  # sides
+        _box((0.45, -0.15, 0.0), (0.47, 0.17, 1.4)),
+        _box((-0.45, -0.15, 0.86), (0.45, 0.15, 0.9)),  # boards
+        _box((-0.45, -0.15, 0.3), (0.45, 0.15, 0.34)),
+        _box((-0.47, -0.15, 1.4), (0.47, 0.17, 1.42)),  # top
+    ]
+    bottle = o3d.geometry.TriangleMesh.create_cylinder(0.035, 0.2).translate((0.1, -0.115, 1.0))
+    meshes = [(m, red) for m in cabinet] + [(bottle, bottle_colour)]
+    pose = _look_at(np.array([0.0, -1.6, 0.8]), np.array([0.0, 0.0, 0.8]))
+    rgb, depth, ids = _render(meshes, pose)
+    return rgb, depth, ids == len(cabinet), pose
+
+
+def test_an_object_touching_furniture_flush_is_cut_out_of_it_by_colour() -> None:
+    """Depth and normals leave the bottle part of the cabinet, a candidate too big to be an
+    object; cut again by colour, the bottle comes out whole and the cabinet gives no segment.
+    Without the second cut the bottle is lost with the cabinet."""
+    rgb, depth, bottle, pose = _shelf_with_bottle((40, 60, 200))
+    furniture = ~bottle & (depth > 0)
+    labels = segment_frame(rgb, depth, INTRINSICS, SegmentConfig(), pose)
+    segment = int(np.bincount(labels[bottle]).argmax())
+    assert segment > 0
+    found = labels == segment
+    assert (found & bottle).sum() / (found | bottle).sum() >= 0.8
+    assert (labels[furniture] > 0).mean() < 0.005
+
+    whole = segment_frame(rgb, depth, INTRINSICS, SegmentConfig(recut_colour_edge=None), pose)
+    assert np.bincount(whole[bottle]).argmax() == 0
+
+
+def test_a_piece_of_furniture_colour_stays_furniture() -> None:
+    """The same bottle in the cabinet's colour is not told apart from it: the second cut gives
+    exactly what the first alone gives."""
+    rgb, depth, _, pose = _shelf_with_bottle((185, 45, 45))
+    labels = segment_frame(rgb, depth, INTRINSICS, SegmentConfig(), pose)
+    first_only = segment_frame(rgb, depth, INTRINSICS, SegmentConfig(recut_colour_edge=None), pose)
+    assert np.array_equal(labels, first_only)
 
 
 def _sevenscenes_frame(index: int) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:

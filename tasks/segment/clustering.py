@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tasks.segment.config import SegmentConfig
-from tasks.segment.geometry import F32, Mask, WorkingFrame, boundary_mask, label_extents
+from tasks.segment.geometry import F32, Mask, WorkingFrame, boundary_mask, dot3, label_extents
 from tasks.segment.support_planes import support_regions
 
 Labels = NDArray[np.int32]
@@ -32,21 +32,87 @@ def segment_geometry(frame: WorkingFrame, up: F32, config: SegmentConfig) -> Geo
     cuts = {"depth": edges.depth, "geometric": edges.geometric, "any": edges.any}[
         config.raised_edges
     ]
-    raised_count, raised = _components(frame.valid & ~on_support & ~cuts)
+    raised_mask = frame.valid & ~on_support & ~_facing_down(frame, up, config)
+    raised_count, raised = _components(raised_mask & ~cuts)
+    furniture = np.zeros(raised_count + 1, dtype=bool)
+    if config.recut_colour_edge is not None:
+        raised_count, raised, furniture = _recut(
+            frame, raised, raised_count, raised_mask & ~edges.strong, config
+        )
     flat_mask = _off_colour(frame, up, supports, support_count, config) & ~edges.geometric
     flat_count, flat = _components(flat_mask)
     clusters = np.where(flat > 0, flat + raised_count, raised).astype(np.int32)
-    labels, too_big = _sized(frame, clusters, raised_count + flat_count, ~on_support, config)
+    furniture = np.concatenate([furniture, np.zeros(flat_count, dtype=bool)])
+    labels, too_big = _sized(
+        frame, clusters, raised_count + flat_count, ~on_support, furniture, config
+    )
 
     structure = (on_support & (labels == 0)) | too_big[clusters]
     return GeometricSegments(_relabel(labels), structure)
 
 
+def _facing_down(frame: WorkingFrame, up: F32, config: SegmentConfig) -> Mask:
+    """Surfaces facing down (the undersides of shelf boards, tables and counters above the
+    camera): furniture, as no object on a support shows its underside to a robot's camera."""
+    cos = np.float32(np.cos(np.deg2rad(config.horizontal_deg)))
+    return np.asarray(frame.has_normal & (dot3(frame.normals, up) < -cos))
+
+
+def _recut(
+    frame: WorkingFrame, clusters: Labels, count: int, allowed: Mask, config: SegmentConfig
+) -> tuple[int, Labels, Mask]:
+    """Clusters too big to be objects, cut again inside ``allowed`` (no strong boundary). The
+    largest piece of a cluster is the furniture itself, and so is every piece whose mean colour
+    lies within ``flat_colour_distance`` of that piece's (its texture cut it); the rest are
+    object candidates. Returns the new count and labels (candidate pieces numbered after the
+    clusters) and per label whether it is furniture (a cut cluster)."""
+    extent = label_extents(clusters, count, frame)
+    area = np.bincount(clusters.ravel(), minlength=count + 1)
+    big = (extent > config.max_object_size_m) | (
+        area > config.max_segment_area_fraction * clusters.size
+    )
+    big[0] = False
+    inside = big[clusters]
+    if not inside.any():
+        return count, clusters, big
+    n_pieces, pieces = _components(inside & allowed)
+    parent = np.zeros(n_pieces + 1, dtype=np.int64)
+    parent[pieces.ravel()] = clusters.ravel()
+    parent[0] = 0
+    piece_area = np.bincount(pieces.ravel(), minlength=n_pieces + 1)
+    piece_area[0] = 0
+    by_size = np.lexsort((piece_area, parent))  # within each parent, the largest piece last
+    largest = np.zeros(count + 1, dtype=np.int64)
+    largest[parent[by_size]] = by_size
+    colours = _mean_colours(frame, pieces, n_pieces)
+    step = colours - colours[largest[parent]]
+    own = np.einsum("ij,ij->i", step, step) <= np.float32(config.flat_colour_distance**2)
+    own[0] = True
+    # Furniture pieces keep their cluster's id, so they hold their pixels while the candidates
+    # grow back over their cut boundaries, and are dropped with it.
+    kept = np.where(own[pieces], clusters, pieces + count)
+    furniture = np.concatenate([big, np.zeros(n_pieces, dtype=bool)])
+    return count + n_pieces, np.where(inside, kept, clusters).astype(np.int32), furniture
+
+
+def _mean_colours(frame: WorkingFrame, labels: Labels, count: int) -> F32:
+    """Mean CIELAB colour of each label 0..count (rows)."""
+    flat = labels.ravel()
+    n = np.maximum(np.bincount(flat, minlength=count + 1), 1)
+    sums = [np.bincount(flat, weights=c.ravel(), minlength=count + 1) for c in frame.lab]
+    return (np.stack(sums, axis=1) / n[:, None]).astype(np.float32)
+
+
 def _sized(
-    frame: WorkingFrame, clusters: Labels, count: int, grow_into: Mask, config: SegmentConfig
+    frame: WorkingFrame,
+    clusters: Labels,
+    count: int,
+    grow_into: Mask,
+    furniture: NDArray[np.bool_],
+    config: SegmentConfig,
 ) -> tuple[Labels, NDArray[np.bool_]]:
     """The object-sized clusters, grown back over their cut boundary (inside ``grow_into``),
-    and per cluster id whether it is too big to be an object.
+    and per cluster id whether it is too big to be an object (``furniture`` ones always are).
 
     Pixel area and thickness are measured after growing: on a small or far object the cut ring
     is a large share of its pixels. The 3D extent is measured before, as the ring also holds
@@ -55,8 +121,10 @@ def _sized(
     clusters = _grow(clusters, frame.valid & grow_into)
     area, longer_side = _areas_and_sides(clusters, count)
     thickness = area / np.maximum(longer_side, 1)
-    too_big = (area > config.max_segment_area_fraction * clusters.size) | (
-        extent > config.max_object_size_m
+    too_big = (
+        furniture
+        | (area > config.max_segment_area_fraction * clusters.size)
+        | (extent > config.max_object_size_m)
     )
     keep = (
         (area * frame.scale**2 >= config.min_segment_area_px)

@@ -46,14 +46,24 @@ class SegmentConfig(BaseModel):
     """Neighbouring normals more than this many degrees apart separate segments (box edges, the
     crease between an object and the surface it leans on)."""
 
-    raised_edges: Literal["depth", "geometric", "any"] = "depth"
+    raised_edges: Literal["depth", "geometric", "any"] = "geometric"
     """Which boundaries cut the pixels off the supports into object candidates: depth jumps only
-    (robust to depth noise and texture: small objects stay whole), depth and normal creases, or
-    any boundary including colour. Flat items on supports are always cut by colour."""
+    (robust to depth noise and texture: small objects stay whole), depth and normal creases
+    (also the crease where an object meets a board it stands on), or any boundary including
+    colour. Flat items on supports are always cut by colour. Surfaces facing down are never
+    candidates."""
 
     colour_edge: float = Field(22.0, gt=0)
     """CIELAB distance (OpenCV 8-bit scale) between neighbouring working pixels that separates
     segments; splits touching objects of different colours at the same depth."""
+
+    recut_colour_edge: float | None = Field(35.0, gt=0)
+    """Candidates too big to be objects (furniture) are cut again along depth and normal
+    boundaries and colour steps of at least this CIELAB distance; the pieces whose mean colour
+    differs by more than ``flat_colour_distance`` from the candidate's largest piece (the
+    furniture's own colour) are object candidates: a bottle standing on the front edge of a
+    shelf board meets it with no depth step or crease, and without this it is dropped with the
+    shelf. None drops such candidates whole."""
 
     horizontal_deg: float = Field(20.0, gt=0, lt=90)
     """Surfaces whose normal is within this angle of up are candidates for support planes."""

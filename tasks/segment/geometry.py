@@ -114,19 +114,23 @@ def dot3(a: F32, b: NDArray[np.float32]) -> F32:
 @dataclass(frozen=True)
 class Boundaries:
     """Pixels whose right or lower neighbour lies across a boundary: a depth jump (``depth``),
-    depth or normal (``geometric``) and any kind including colour (``any``)."""
+    depth or normal (``geometric``), any kind including colour (``any``), and depth, normal or a
+    colour step of at least ``recut_colour_edge`` (``strong``: see clustering._recut)."""
 
     depth: Mask
     geometric: Mask
     any: Mask
+    strong: Mask
 
 
 def boundary_mask(frame: WorkingFrame, config: SegmentConfig) -> Boundaries:
     cos_edge = np.float32(np.cos(np.deg2rad(config.normal_edge_deg)))
     colour_sq = np.float32(config.colour_edge**2)
+    strong_sq = np.float32((config.recut_colour_edge or np.inf) ** 2)
     jumps = np.zeros(frame.depth.shape, dtype=bool)
     geometric = np.zeros(frame.depth.shape, dtype=bool)
     colour_edges = np.zeros(frame.depth.shape, dtype=bool)
+    strong_edges = np.zeros(frame.depth.shape, dtype=bool)
     for axis in (0, 1):
         a = [slice(None), slice(None)]
         b = [slice(None), slice(None)]
@@ -141,11 +145,12 @@ def boundary_mask(frame: WorkingFrame, config: SegmentConfig) -> Boundaries:
         both_normals = frame.has_normal[pa] & frame.has_normal[pb]
         bend = both_normals & (dot3(frame.normals[ca], frame.normals[cb]) < cos_edge)
         dlab = frame.lab[ca] - frame.lab[cb]
-        colour = dot3(dlab, dlab) > colour_sq
+        colour_step = dot3(dlab, dlab)
         jumps[pa] |= jump
         geometric[pa] |= jump | bend
-        colour_edges[pa] |= colour
-    return Boundaries(jumps, geometric, geometric | colour_edges)
+        colour_edges[pa] |= colour_step > colour_sq
+        strong_edges[pa] |= colour_step > strong_sq
+    return Boundaries(jumps, geometric, geometric | colour_edges, geometric | strong_edges)
 
 
 def label_extents(labels: NDArray[np.int32], count: int, frame: WorkingFrame) -> F32:
