@@ -323,11 +323,15 @@ def test_crossia_bridges_a_toy_domain_gap(tmp_path: Path, feature_cache: str) ->
 @pytest.mark.slow
 def test_crossia_dann_stays_stable_and_bridges_a_toy_domain_gap(tmp_path: Path) -> None:
     """The adversarial branch must not blow up the features: a 2-class cross-entropy on
-    bounded logits stays near log 2, and retrieval still improves."""
+    bounded logits stays near log 2, and retrieval still improves.
+
+    The feature cache is float32 on every CPU, so the run does not depend on AMX. At 5 epochs
+    this toy's MRR went from 0.66 to 0.63-0.69 on a CPU without AMX (the 0.05 gain asked not
+    reached); at 8 epochs it reaches 0.82."""
     data = toy_data(crops_per=8, photos_per=2, seed=0)
     queries = toy_data(crops_per=1, photos_per=3, seed=1)
-    cfg = TrainConfig(method="crossia_dann", input_size=64, epochs=5, batch_size=16, seed=0,
-                      feature_cache="augmented")
+    cfg = TrainConfig(method="crossia_dann", input_size=64, epochs=8, batch_size=16, seed=0,
+                      feature_cache="augmented", cache_precision="float32")
     before = _mrr(build_encoder("efficientnet_lite0"), queries, data, cfg.eval_size)
     result = train_encoder(data, cfg)
     domains = [e.domain for e in result.curve]

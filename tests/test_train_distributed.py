@@ -122,9 +122,11 @@ def test_two_processes_learn_what_one_process_learns(
     warehouse: Path, two_process_run: dict[str, Any]
 ) -> None:
     """DDP averages the ranks' gradients and BatchNorm normalises over the global batch, so the
-    weights differ from a single-process run only by float rounding: about 5e-6 of what
-    training moved them here (in float64, 1e-14), while weighting the two ranks' mean losses
-    equally, wrong for the 7 / 8 split, puts them 5e-2 apart."""
+    weights differ from a single-process run only by float rounding, which training carries on:
+    5e-6 of what training moved them on a Xeon with AMX (in float64, 1e-14), 1.5e-3 on an
+    AVX2-only EPYC (the heads' weights there up to 6e-5 apart, at magnitudes of 2e-2), while
+    weighting the two ranks' mean losses equally, wrong for the 7 / 8 split, puts them 5e-2
+    apart (Xeon). The bounds sit between."""
     version = two_process_run["model_version"]
     row = find_model(warehouse, ENV, version)
     assert row is not None
@@ -148,10 +150,10 @@ def test_two_processes_learn_what_one_process_learns(
         moved = torch.stack([(single[f"encoder.{k}"] - v).norm() for k, v in start.items()])
         apart = torch.stack([(single[f"encoder.{k}"] - ddp[f"encoder.{k}"]).norm() for k in start])
         assert moved.norm() > 0.1
-        assert apart.norm() < 1e-4 * moved.norm(), (apart.norm(), moved.norm())
+        assert apart.norm() < 1e-2 * moved.norm(), (apart.norm(), moved.norm())
     for k, v in single.items():
         if not k.startswith("encoder."):
-            torch.testing.assert_close(ddp[k], v, rtol=1e-3, atol=1e-5, msg=k)
+            torch.testing.assert_close(ddp[k], v, rtol=1e-3, atol=1e-4, msg=k)
     curve = json.loads(row["curve_json"])
     assert curve[0]["total"] == pytest.approx(reference.curve[0].total, rel=1e-5)
 
