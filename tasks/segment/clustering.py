@@ -60,17 +60,14 @@ def _facing_down(frame: WorkingFrame, up: F32, config: SegmentConfig) -> Mask:
 
 def _recut(
     frame: WorkingFrame, clusters: Labels, count: int, allowed: Mask, config: SegmentConfig
-) -> tuple[int, Labels, Mask]:
+) -> tuple[int, Labels, NDArray[np.bool_]]:
     """Clusters too big to be objects, cut again inside ``allowed`` (no strong boundary). The
     largest piece of a cluster is the furniture itself, and so is every piece whose mean colour
     lies within ``flat_colour_distance`` of that piece's (its texture cut it); the rest are
     object candidates. Returns the new count and labels (candidate pieces numbered after the
     clusters) and per label whether it is furniture (a cut cluster)."""
-    extent = label_extents(clusters, count, frame)
     area = np.bincount(clusters.ravel(), minlength=count + 1)
-    big = (extent > config.max_object_size_m) | (
-        area > config.max_segment_area_fraction * clusters.size
-    )
+    big = _too_big(area, label_extents(clusters, count, frame), clusters.size, config)
     big[0] = False
     inside = big[clusters]
     if not inside.any():
@@ -121,11 +118,7 @@ def _sized(
     clusters = _grow(clusters, frame.valid & grow_into)
     area, longer_side = _areas_and_sides(clusters, count)
     thickness = area / np.maximum(longer_side, 1)
-    too_big = (
-        furniture
-        | (area > config.max_segment_area_fraction * clusters.size)
-        | (extent > config.max_object_size_m)
-    )
+    too_big = furniture | _too_big(area, extent, clusters.size, config)
     keep = (
         (area * frame.scale**2 >= config.min_segment_area_px)
         & (thickness * frame.scale >= config.min_thickness_px)
@@ -134,6 +127,15 @@ def _sized(
     )
     keep[0] = too_big[0] = False
     return np.where(keep[clusters], clusters, 0).astype(np.int32), too_big
+
+
+def _too_big(
+    area: NDArray[np.int64], extent: F32, image_px: int, config: SegmentConfig
+) -> NDArray[np.bool_]:
+    """Per label: more of the image or a longer 3D diagonal than an object can have."""
+    return np.asarray(
+        (area > config.max_segment_area_fraction * image_px) | (extent > config.max_object_size_m)
+    )
 
 
 def _areas_and_sides(labels: Labels, count: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
