@@ -17,10 +17,11 @@ from tasks.benchmark.ground_truth import (
     LINK_TOLERANCE_VOXELS,
     WorldTruth,
     crop_label_accuracy,
+    crop_view_frames,
     depth_by_gt_frame,
     match_map,
     observed_samples,
-    truth_crop_frames,
+    recall_by_crop_views,
     voxel_size,
 )
 from tasks.crops.log import CropConfig
@@ -34,6 +35,9 @@ from tasks.poses.task import poses_task
 from tasks.segment.task import segment_task
 from tasks.warehouse.store import read_partition, read_table
 from tasks.world.generate import generate_world
+
+#: An object counts as shown at crop size when this many frames show it so ("several frames").
+SHOWN_MIN_FRAMES = 3
 
 
 def _timed(fn: Any, *args: Any) -> tuple[Any, float]:
@@ -153,6 +157,9 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
         labels = crop_label_accuracy(truth, crops, matched["object_of_instance"])
         near_labels = crop_label_accuracy(truth, crops, near["object_of_instance"])
     rule = CropConfig.model_validate({})
+    views = crop_view_frames(
+        truth, frames["stamp_ns"].to_pylist(), rule.min_side_px, rule.min_area_px
+    )
     instance_of = {g: m for m, g in near["object_of_instance"].items()}
     by_name = {o["name"]: int(o["id"]) for o in truth.objects}
     frames_per_target = {}
@@ -184,6 +191,13 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
             "rule": "as 'instances', a voxel overlapping an object when within one voxel of its "
             "seen surface (an instance and an object overlap by the smaller of the two counts)",
         },
+        "recall_by_crop_views": {
+            "strict": recall_by_crop_views(matched, views, SHOWN_MIN_FRAMES),
+            "within_one_voxel": recall_by_crop_views(near, views, SHOWN_MIN_FRAMES),
+            "rule": f"the objects of 'instances' recall split into those that >= "
+            f"{SHOWN_MIN_FRAMES} frames show at crop size (their ground-truth mask's box passes "
+            "the crop size rule) and the rest",
+        },
         "instances_whole_surface": {k: whole[k] for k in ("precision", "recall", "mean_iou")}
         | {
             "n_gt_objects": whole["n_objects"],
@@ -201,9 +215,7 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
             "the crop size rule)",
             "instances_with_crops": len(set(crops["instance_id"].to_pylist())),
             "target_crop_frames": frames_per_target,
-            "target_crop_frames_on_truth": truth_crop_frames(
-                truth, frames["stamp_ns"].to_pylist(), rule.min_side_px, rule.min_area_px
-            ),
+            "target_crop_frames_on_truth": {name: views[by_name[name]] for name in truth.targets},
             "targets_with_crops": sum(1 for v in frames_per_target.values() if v > 0),
         },
         "timing": timing,

@@ -13,8 +13,9 @@ import numpy as np
 from tasks.benchmark.ground_truth import (
     MASK_OFFSET,
     WorldTruth,
+    crop_view_frames,
     observed_samples,
-    truth_crop_frames,
+    recall_by_crop_views,
 )
 
 W, H, F = 64, 48, 60.0
@@ -77,9 +78,19 @@ def test_without_depth_readings_nothing_counts_as_seen(tmp_path: Path) -> None:
     assert not seen[0].any() and not seen[1].any()
 
 
-def test_truth_crop_frames_applies_the_size_rule_to_target_boxes(tmp_path: Path) -> None:
+def test_crop_view_frames_applies_the_size_rule_to_object_boxes(tmp_path: Path) -> None:
     _world(tmp_path)
-    truth = WorldTruth(tmp_path)  # the box's mask is 13 x 13 px; "hidden" is no target
-    assert truth_crop_frames(truth, [1000, 2000], min_side=13, min_area=169) == {"box": 1}
-    assert truth_crop_frames(truth, [1000], min_side=14, min_area=1) == {"box": 0}
-    assert truth_crop_frames(truth, [1000], min_side=1, min_area=170) == {"box": 0}
+    truth = WorldTruth(tmp_path)  # the box's mask is 13 x 13 px; "hidden" is never in view
+    assert crop_view_frames(truth, [1000, 2000], min_side=13, min_area=169) == {0: 1, 1: 0}
+    assert crop_view_frames(truth, [1000], min_side=14, min_area=1)[0] == 0
+    assert crop_view_frames(truth, [1000], min_side=1, min_area=170)[0] == 0
+
+
+def test_recall_is_split_by_how_often_objects_are_shown_at_crop_size() -> None:
+    matched = {"matches": [(7, 0, 0.5), (8, 2, 0.4)], "objects": [0, 1, 2, 3]}
+    split = recall_by_crop_views(matched, {0: 5, 1: 3, 2: 1, 3: 0}, min_frames=3)
+    assert split["shown"] == {"n_objects": 2, "recall": 0.5}
+    assert split["rarely_shown"] == {"n_objects": 2, "recall": 0.5}
+    nothing_shown = recall_by_crop_views(matched, {}, min_frames=1)
+    assert nothing_shown["shown"] == {"n_objects": 0, "recall": 0.0}
+    assert nothing_shown["rarely_shown"]["n_objects"] == 4

@@ -253,23 +253,37 @@ def links_from_truth(truth: WorldTruth, object_of_instance: dict[int, int]) -> d
     }
 
 
-def truth_crop_frames(
+def crop_view_frames(
     truth: WorldTruth, stamps: list[int], min_side: int, min_area: int
-) -> dict[str, int]:
-    """Per target, the frames of the log in which its ground-truth mask's box passes the crop
+) -> dict[int, int]:
+    """Per object id, the frames of the log in which its ground-truth mask's box passes the crop
     size rule: the most frames a map could give it crops from (a map's rendered box can be
     larger than the object's visible part, so a map may beat it by a few frames)."""
-    ids = {int(o["id"]): o["name"] for o in truth.objects if o["is_target"]}
-    counts = dict.fromkeys(ids.values(), 0)
+    counts = {int(o["id"]): 0 for o in truth.objects}
     for stamp in stamps:
         frame = truth.frame_of_stamp.get(int(stamp))
         if frame is None:
             continue
         for box in boxes_from_mask(truth.mask(frame) + MASK_OFFSET, min_side, min_area):
-            name = ids.get(box.instance_id - MASK_OFFSET)
-            if name is not None:
-                counts[name] += 1
+            oid = box.instance_id - MASK_OFFSET
+            if oid in counts:
+                counts[oid] += 1
     return counts
+
+
+def recall_by_crop_views(
+    matched: dict[str, Any], views: dict[int, int], min_frames: int
+) -> dict[str, dict[str, float | int]]:
+    """match_map's recall split into the objects that at least ``min_frames`` frames show at
+    crop size (see crop_view_frames) and the rest: a map is for crops, and an object the log
+    never shows that large can give none, whatever the map holds."""
+    found = {g for _, g, _ in matched["matches"]}
+    out: dict[str, dict[str, float | int]] = {}
+    for name, keep in (("shown", True), ("rarely_shown", False)):
+        ids = [g for g in matched["objects"] if (views.get(g, 0) >= min_frames) == keep]
+        hit = sum(1 for g in ids if g in found)
+        out[name] = {"n_objects": len(ids), "recall": hit / len(ids) if ids else 0.0}
+    return out
 
 
 def crop_label_accuracy(

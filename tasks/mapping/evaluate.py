@@ -29,7 +29,8 @@ def match_instances(
     instance), so a surface one voxel off still overlaps but a larger set cannot inflate it.
     Ground-truth objects whose largest box side is under min_extent_m are left out of recall,
     and map instances matched to them are left out of precision. Returns precision, recall,
-    mean_iou (over counted matches) and matches: list of (map_id, gt_id, iou), counted ones only.
+    mean_iou (over counted matches), matches: list of (map_id, gt_id, iou), counted ones only,
+    and objects: the ground-truth ids counted in recall.
     """
     map_keys, map_lab = _unique_labelled(map_voxels_ijk, map_ids)
     gt_keys, gt_lab = _unique_labelled(gt_voxels_ijk, gt_ids)
@@ -56,6 +57,7 @@ def match_instances(
         "recall": len(counted) / n_gt if n_gt else 0.0,
         "mean_iou": float(np.mean([c[2] for c in counted])) if counted else 0.0,
         "matches": counted,
+        "objects": sorted(int(g) for g in gt_sizes if g not in ignored),
     }
 
 
