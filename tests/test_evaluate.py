@@ -129,4 +129,5 @@ def test_unknown_method_is_refused() -> None:
 def test_bench_paths_agree() -> None:
     result = bench_eval(n_queries=64, n_crops=300, n_instances=30, dim=64, repeats=1)
     assert result["identical"]
+    assert (result["queries"], result["crops"], result["instances"]) == (64, 300, 30)
     assert result["product_s"] > 0 and result["numpy_s"] > 0

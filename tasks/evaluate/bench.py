@@ -14,6 +14,9 @@ from tasks.evaluate.reference import metrics_of, numpy_ranks
 
 
 class BenchResult(TypedDict):
+    queries: int
+    crops: int
+    instances: int
     product_s: float
     numpy_s: float
     ratio: float
@@ -68,6 +71,9 @@ def bench_eval(
     numpy_s = float(np.median([n for _, n in timings]))
     con.close()
     return BenchResult(
+        queries=n_queries,
+        crops=n_crops,
+        instances=n_instances,
         product_s=product_s, numpy_s=numpy_s, ratio=product_s / numpy_s, identical=identical
     )
 
