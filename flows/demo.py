@@ -15,7 +15,7 @@ from prefect.cache_policies import NO_CACHE
 from flows.nightly import nightly_flow
 from tasks.evaluate.summary import results_markdown, results_rows
 from tasks.warehouse.location import WarehouseRoot, state_dir
-from tasks.world.generate import generate_world
+from tasks.world.generate import generate_world, is_current_world
 
 DEMO_ENV = "demo"
 DEMO_ROBOT = "demo-robot"
@@ -31,13 +31,11 @@ def world_dir_for(warehouse: WarehouseRoot, seed: int, small: bool) -> Path:
 def ensure_world(
     out: Path, seed: int, small: bool, assets: Path | None, progress: bool
 ) -> dict[str, Any]:
-    """Generate the world unless a complete one with this seed is there (written aside, then
-    renamed into place, so a killed generation leaves nothing half-made)."""
+    """Generate the world unless a complete, current one with this seed is there (written
+    aside, then renamed into place, so a killed generation leaves nothing half-made)."""
     marker = out / "world.json"
-    if marker.is_file():
-        meta = json.loads(marker.read_text())
-        if meta.get("seed") == seed and bool(meta.get("small")) == small:
-            return {"world": str(out), "cached": True}
+    if marker.is_file() and is_current_world(json.loads(marker.read_text()), seed, small):
+        return {"world": str(out), "cached": True}
     tmp = out.with_name(f".{out.name}.{uuid.uuid4().hex}.tmp")
     try:
         generate_world(tmp, seed=seed, small=small, assets=assets, progress=progress)

@@ -13,9 +13,12 @@ import pytest
 from PIL import Image, ImageOps
 from rosbags.highlevel import AnyReader
 
+from tasks.crops.boxes import boxes_from_mask
 from tasks.logs.typestores import typestore_for
 from tasks.world.config import EPOCH_NS, CameraEffects
-from tasks.world.generate import WorldSummary, generate_world
+from tasks.world.generate import WorldSummary, generate_world, is_current_world
+from tasks.world.object_shapes import CLASSES
+from tasks.world.placement import WorldObject, choose_targets
 
 SEED = 3
 
@@ -41,6 +44,16 @@ def test_same_seed_gives_same_bytes(world: WorldSummary, tmp_path: Path) -> None
     ).read_bytes()
     for rel, digest in world.files.items():  # the recorded hashes are those of the files
         assert hashlib.sha256((world.out_dir / rel).read_bytes()).hexdigest() == digest
+
+
+def test_a_world_made_under_other_settings_is_stale(world: WorldSummary) -> None:
+    doc = _doc(world)
+    assert is_current_world(doc, SEED, small=True)
+    assert not is_current_world(doc, SEED + 1, small=True)
+    assert not is_current_world(doc, SEED, small=False)
+    older = {**doc, "config": {k: v for k, v in doc["config"].items() if k != "n_targets"}}
+    assert not is_current_world(older, SEED, small=True)
+    assert not is_current_world({**doc, "effects": {**doc["effects"], "jpeg": False}}, SEED, True)
 
 
 def test_logs_match_summary(world: WorldSummary) -> None:
@@ -79,6 +92,8 @@ def test_targets_have_masks_and_photos(world: WorldSummary) -> None:
     for t in targets:
         frames_with = sum(int((m == t["id"] + 1).any()) for m in masks)
         assert frames_with >= 1, t["name"]
+        boxed = [{b.instance_id for b in boxes_from_mask(m)} for m in masks]
+        assert sum(t["id"] + 1 in ids for ids in boxed) >= 1, t["name"]  # so it can have crops
         assert world.visibility[t["name"]]["frames_visible"] == frames_with
         assert len(list((root / "photos/query" / t["name"]).glob("*.jpg"))) == 4
         assert len(list((root / "photos/train" / t["name"]).glob("*.jpg"))) == 1
@@ -148,3 +163,23 @@ def test_without_odometry_kiss_icp_on_the_lidar_tracks_the_camera(tmp_path: Path
     rows = (s.out_dir / "gt" / "camera_poses.csv").read_text().splitlines()[1:]
     reference = np.array([[float(v) for v in r.split(",")[2:]] for r in rows]).reshape(-1, 4, 4)
     assert ate_rmse(trajectory_matrices(poses), reference) < 0.05
+
+
+def test_targets_are_drawn_only_among_objects_shown_at_crop_size() -> None:
+    rng = np.random.default_rng(0)
+    objects: list[WorldObject] = []
+    views: list[int] = []
+    for cls in CLASSES:
+        for k in range(6):
+            i = len(objects)
+            mesh: Any = None  # choose_targets reads names, classes and counts only
+            objects.append(WorldObject(i, f"{cls}_{i}", cls, "procedural", cls, mesh,
+                                       np.zeros((1, 1, 3), np.uint8), np.eye(4), "table"))
+            # every cup is seen often but never at crop size more than 4 times
+            views.append(4 if cls == "cup" else int(rng.integers(0, 30)) if k else 5)
+    crop_views = np.array(views, np.int64)
+    choose_targets(objects, crop_views, 12, 5, np.random.default_rng(1))
+    chosen = [o for o in objects if o.is_target]
+    assert len(chosen) == 12
+    assert all(crop_views[o.id] >= 5 for o in chosen)
+    assert {o.cls for o in chosen} == set(CLASSES) - {"cup"}

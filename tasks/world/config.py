@@ -25,6 +25,11 @@ class WorldConfig(BaseModel):
 
     n_objects: int = 145
     n_targets: int = 20
+    # targets are drawn among objects that this many frames show at crop size (the crop
+    # stage's rule: a box of >= 15 px a side and >= 1000 px), so every query is answerable
+    target_min_crop_views: int = 5
+    crop_min_side_px: int = 15
+    crop_min_area_px: int = 1000
     duration_s: float = 120.0
     camera_hz: float = 5.0
     lidar_hz: float = 10.0
@@ -57,6 +62,7 @@ class WorldConfig(BaseModel):
         return WorldConfig(
             n_objects=20,
             n_targets=3,
+            target_min_crop_views=1,
             camera_hz=40 / 120,
             lidar_hz=10.0,  # as on the full robot: KISS-ICP needs scans close together
             odom_hz=50.0,

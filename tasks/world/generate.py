@@ -213,8 +213,11 @@ def generate_world(
 
     pool = RenderPool(Context(world, cfg, fx, camera, seed))
     try:
-        seen = (pool.coarse_visibility(n_frames) >= 2).sum(0)
-        choose_targets(world.objects, seen, cfg.n_targets, np.random.default_rng([seed, 8]))
+        views = pool.crop_size_views(n_frames)
+        choose_targets(
+            world.objects, views, cfg.n_targets, cfg.target_min_crop_views,
+            np.random.default_rng([seed, 8]),
+        )
         targets = world.targets
         photo_jobs = [(kind, o.id) for o in targets for kind in ("train", "query")]
         frames = pool.frames(n_frames)
@@ -398,6 +401,22 @@ def _contact_sheet(
         rows.append((f"{o.name} ({o.cls})", frame, mask, files))
     if rows:
         make_contact_sheet(rows, out_dir / "contact_sheet.jpg")
+
+
+def is_current_world(doc: dict[str, Any], seed: int, small: bool) -> bool:
+    """Whether a world.json describes the world generate_world would make now for this seed
+    with default effects (a world made under other settings, or before a setting was added,
+    is stale)."""
+    cfg = WorldConfig.small() if small else WorldConfig()
+    now = json.loads(
+        json.dumps({"config": cfg.model_dump(), "effects": CameraEffects().model_dump()})
+    )
+    return (
+        doc.get("seed") == seed
+        and bool(doc.get("small")) == small
+        and doc.get("config") == now["config"]
+        and doc.get("effects") == now["effects"]
+    )
 
 
 def _write_world_json(

@@ -156,20 +156,23 @@ def _try_place(
 
 def choose_targets(
     objects: list[WorldObject],
-    seen_frames: NDArray[np.int64],
+    crop_views: NDArray[np.int64],
     n_targets: int,
+    min_views: int,
     rng: np.random.Generator,
 ) -> None:
     """Mark targets: first one per procedural class, then others (scans included), each drawn
-    from the better-seen half of its candidates (seen_frames: frames showing the object)."""
+    from the better-shown half of its candidates. crop_views: per object, the frames that show
+    it at crop size; an object with fewer than min_views could give no crops to retrieve, so it
+    is never a target (a class without candidates gets none)."""
     chosen: list[int] = []
 
     def draw(pool: list[int]) -> None:
-        pool = [i for i in pool if i not in chosen and seen_frames[i] > 0]
+        pool = [i for i in pool if i not in chosen and crop_views[i] >= min_views]
         if not pool or len(chosen) >= n_targets:
             return
-        cut = float(np.median(seen_frames[pool]))
-        good = [i for i in pool if seen_frames[i] >= cut]
+        cut = float(np.median(crop_views[pool]))
+        good = [i for i in pool if crop_views[i] >= cut]
         chosen.append(good[int(rng.integers(len(good)))])
 
     for cls in CLASSES:

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from tasks.crops.boxes import boxes_from_block_mask
 from tasks.world.camera_effects import (
     add_sensor_noise,
     apply_exposure,
@@ -124,16 +125,22 @@ class RobotCamera:
             counts.astype(np.int64),
         )
 
-    def coarse_visibility(
+    def crop_size_views(
         self, renderer: Renderer, n_frames: int, n_objects: int, factor: int = 8
     ) -> NDArray[np.int64]:
-        """Visible pixels per frame and object at 1/factor resolution (to choose targets)."""
+        """Per object, the frames whose box of it passes the crop size rule, measured on a
+        render at 1/factor resolution (to choose targets before the full frames exist)."""
         cfg = self.cfg
         w, h = cfg.width // factor, cfg.height // factor
         k = intrinsics(cfg.fx / factor, cfg.fy / factor, cfg.cx / factor, cfg.cy / factor)
         rays = camera_rays(k, w, h)
-        out = np.zeros((n_frames, n_objects), np.int64)
+        out = np.zeros(n_objects, np.int64)
         for i in range(n_frames):
             inst = renderer.render(k, self.pose(self.stamp_s(i)), w, h, rays=rays).instance
-            out[i] = np.bincount(inst.reshape(-1) + 1, minlength=n_objects + 1)[1:]
+            boxes = boxes_from_block_mask(
+                inst + 1, factor, cfg.width, cfg.height, cfg.crop_min_side_px,
+                cfg.crop_min_area_px,
+            )
+            for b in boxes:
+                out[b.instance_id - 1] += 1
         return out

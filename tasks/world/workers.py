@@ -101,9 +101,9 @@ def _photos(job: tuple[str, int]) -> list[PhotoResult]:
     return out
 
 
-def _coarse(n_frames: int) -> NDArray[np.int64]:
+def _crop_size_views(n_frames: int) -> NDArray[np.int64]:
     assert _CONTEXT is not None and _RENDERER is not None
-    return _CONTEXT.camera.coarse_visibility(_RENDERER, n_frames, len(_CONTEXT.world.objects))
+    return _CONTEXT.camera.crop_size_views(_RENDERER, n_frames, len(_CONTEXT.world.objects))
 
 
 def worker_count() -> int:
@@ -119,8 +119,8 @@ class RenderPool:
         n = worker_count()
         self.pool: Pool = mp.get_context("fork").Pool(n, _init, (1 if n > 1 else 0,))
 
-    def coarse_visibility(self, n_frames: int) -> NDArray[np.int64]:
-        result: NDArray[np.int64] = self.pool.apply(_coarse, (n_frames,))
+    def crop_size_views(self, n_frames: int) -> NDArray[np.int64]:
+        result: NDArray[np.int64] = self.pool.apply(_crop_size_views, (n_frames,))
         return result
 
     def frames(self, n: int) -> Iterator[FrameResult]:
