@@ -20,7 +20,7 @@ from tasks.train.config import AugmentConfig
 from tasks.train.dann import reversal_weight, reverse_grad
 from tasks.train.loop import build_feature_cache
 from tasks.train.losses import pair_loss
-from tasks.train.pairs import epoch_pairs
+from tasks.train.pairs import Pairs, epoch_pairs
 
 COLOURS = ((220, 40, 40), (40, 170, 60), (50, 80, 220))
 N_TOY = 12  # 4 shapes x 3 colours
@@ -168,6 +168,20 @@ def test_photo_anchors_add_one_cross_pair_per_photo() -> None:
     assert any(a >= 6 for a in pairs.first[:6].tolist())  # photo anchors are mixed in, not last
     without = epoch_pairs(crop_labels, photo_labels, 3, 0.0, g)
     assert len(without) == 6
+
+
+def test_batches_spread_the_remainder_instead_of_trailing_a_small_batch() -> None:
+    for n in range(1, 200):
+        idx = torch.arange(n)
+        batches = Pairs(idx, idx + 1000, idx % 7).batches(32)
+        if n < 2:
+            assert batches == []
+            continue
+        assert torch.equal(torch.cat([b.first for b in batches]), idx)  # every pair, in order
+        assert torch.equal(torch.cat([b.second for b in batches]), idx + 1000)
+        sizes = [len(b) for b in batches]
+        assert max(sizes) - min(sizes) <= 1
+        assert min(sizes) >= min(32, n) and max(sizes) < 64
 
 
 def test_same_seed_gives_identical_weights(tiny_runs: tuple[TrainResult, TrainResult]) -> None:

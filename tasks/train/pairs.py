@@ -32,14 +32,22 @@ class Pairs:
         return len(self.first)
 
     def batches(self, batch_size: int) -> list[Pairs]:
-        """Consecutive slices; a trailing single pair is dropped (BatchNorm needs two)."""
-        out = []
-        for start in range(0, len(self), batch_size):
-            end = min(start + batch_size, len(self))
-            if end - start >= 2:
-                sl = slice(start, end)
-                out.append(Pairs(self.first[sl], self.second[sl], self.labels[sl]))
-        return out
+        """Consecutive slices of near-equal size, none under batch_size when there are that many
+        pairs: the remainder is spread over the slices instead of trailing as a small batch,
+        whose BatchNorm statistics over a few pairs gave gradients 50-200x the usual and threw
+        a demo-world training off at the end of its first epoch (a trailing 2-pair batch)."""
+        if len(self) < 2:
+            return []
+        n = max(1, len(self) // batch_size)
+        return [
+            Pairs(first, second, labels)
+            for first, second, labels in zip(
+                torch.tensor_split(self.first, n),
+                torch.tensor_split(self.second, n),
+                torch.tensor_split(self.labels, n),
+                strict=True,
+            )
+        ]
 
 
 def _members(labels: torch.Tensor, n_classes: int, offset: int = 0) -> list[torch.Tensor]:
