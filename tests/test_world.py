@@ -89,10 +89,10 @@ def test_targets_have_masks_and_photos(world: WorldSummary) -> None:
         cv2.imread(str(p), cv2.IMREAD_UNCHANGED) for p in sorted((root / "gt/masks").glob("*.png"))
     ]
     assert len(masks) == 40 and masks[0].dtype == np.uint16
+    boxed = [{b.instance_id for b in boxes_from_mask(m)} for m in masks]
     for t in targets:
         frames_with = sum(int((m == t["id"] + 1).any()) for m in masks)
         assert frames_with >= 1, t["name"]
-        boxed = [{b.instance_id for b in boxes_from_mask(m)} for m in masks]
         assert sum(t["id"] + 1 in ids for ids in boxed) >= 1, t["name"]  # so it can have crops
         assert world.visibility[t["name"]]["frames_visible"] == frames_with
         assert len(list((root / "photos/query" / t["name"]).glob("*.jpg"))) == 4
@@ -175,7 +175,7 @@ def test_targets_are_drawn_only_among_objects_shown_at_crop_size() -> None:
             mesh: Any = None  # choose_targets reads names, classes and counts only
             objects.append(WorldObject(i, f"{cls}_{i}", cls, "procedural", cls, mesh,
                                        np.zeros((1, 1, 3), np.uint8), np.eye(4), "table"))
-            # every cup is seen often but never at crop size more than 4 times
+            # every cup is shown at crop size in 4 frames: one short of the minimum
             views.append(4 if cls == "cup" else int(rng.integers(0, 30)) if k else 5)
     crop_views = np.array(views, np.int64)
     choose_targets(objects, crop_views, 12, 5, np.random.default_rng(1))
