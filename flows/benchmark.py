@@ -9,7 +9,7 @@ from typing import Any
 from prefect import flow
 from prefect.artifacts import create_markdown_artifact
 
-from flows.demo import DEMO_ENV, DEMO_ROBOT, ensure_world, world_dir_for
+from flows.demo import DEMO_ROBOT, demo_env_id, ensure_world, world_dir_for
 from flows.run import run_flow
 from tasks.benchmark.paper import PROTOCOL, benchmark_markdown
 from tasks.encoders.task import embed_task
@@ -37,29 +37,30 @@ def benchmark_flow(
     world = world_dir_for(warehouse, seed, small)
     world.parent.mkdir(parents=True, exist_ok=True)
     ensure_world(world, seed, small, None, progress)
-    logs = discover_logs(world, DEMO_ROBOT, DEMO_ENV)
+    env_id = demo_env_id(world)
+    logs = discover_logs(world, DEMO_ROBOT, env_id)
     rows: list[dict[str, Any]] = []
     try:
-        photos_add_task(warehouse, DEMO_ENV, world / "photos")
+        photos_add_task(warehouse, env_id, world / "photos")
         for deblur in ("none", deblur_method):
             run_flow(warehouse=warehouse, logs=logs, deblur=deblur, seed=seed, progress=progress)
-            link_photos_task(warehouse, DEMO_ENV, deblur, world, None)
+            link_photos_task(warehouse, env_id, deblur, world, None)
         for method, shots, deblurred in PROTOCOL:
             deblur = deblur_method if deblurred else "none"
             train_s = None
             if method in ("sift", "pretrained"):
                 version = None if method == "sift" else PRETRAINED
             else:
-                model = train_task(warehouse, DEMO_ENV, method, shots, deblur, {}, seed, progress)
+                model = train_task(warehouse, env_id, method, shots, deblur, {}, seed, progress)
                 version, shots = model["model_version"], model["shots"]
                 train_s = model.get("wall_s")
             t0 = time.perf_counter()  # eval s: embedding and evaluation, after any training
             if version is not None:
-                embed_task(warehouse, DEMO_ENV, version, deblur, False, progress)
+                embed_task(warehouse, env_id, version, deblur, False, progress)
             ev = evaluate_task(
-                warehouse, DEMO_ENV, method, version, shots, deblur, sift_keypoints, False, progress
+                warehouse, env_id, method, version, shots, deblur, sift_keypoints, False, progress
             )
-            result = results_rows(warehouse, DEMO_ENV, [ev["run_id"]])[0]
+            result = results_rows(warehouse, env_id, [ev["run_id"]])[0]
             rows.append(
                 {
                     **result,
@@ -72,15 +73,15 @@ def benchmark_flow(
     finally:
         refresh_catalog(warehouse)
     table = benchmark_markdown(rows, deblur_method)
-    markdown = warehouse_file(warehouse, f"benchmarks/{DEMO_ENV}/benchmark.md")
+    markdown = warehouse_file(warehouse, f"benchmarks/{env_id}/benchmark.md")
     write_bytes_atomic(
         markdown, f"# bridgenav benchmark (demo world, seed {seed})\n\n{table}\n".encode()
     )
     write_bytes_atomic(
-        warehouse_file(warehouse, f"benchmarks/{DEMO_ENV}/benchmark.json"),
+        warehouse_file(warehouse, f"benchmarks/{env_id}/benchmark.json"),
         json.dumps(rows, indent=2, default=str).encode(),
     )
-    report = report_task(warehouse, DEMO_ENV, [r["run_id"] for r in rows], ground_truth=world)
+    report = report_task(warehouse, env_id, [r["run_id"] for r in rows], ground_truth=world)
     create_markdown_artifact(
         markdown=table, key="benchmark-demo", description="Paper Tables I and II on the demo world"
     )

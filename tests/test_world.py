@@ -13,6 +13,7 @@ import pytest
 from PIL import Image, ImageOps
 from rosbags.highlevel import AnyReader
 
+from flows.demo import demo_env_id
 from tasks.crops.boxes import boxes_from_mask
 from tasks.logs.typestores import typestore_for
 from tasks.world.config import EPOCH_NS, CameraEffects
@@ -183,3 +184,21 @@ def test_targets_are_drawn_only_among_objects_shown_at_crop_size() -> None:
     assert len(chosen) == 12
     assert all(crop_views[o.id] >= 5 for o in chosen)
     assert {o.cls for o in chosen} == set(CLASSES) - {"cup"}
+
+
+
+def test_each_generated_world_gets_its_own_environment(tmp_path: Path) -> None:
+    def world(where: str, doc: dict[str, object]) -> Path:
+        folder = tmp_path / where
+        folder.mkdir(parents=True)
+        (folder / "world.json").write_text(json.dumps(doc))
+        return folder
+
+    seed0 = world("world-seed0", {"seed": 0})
+    same = world("copy/world-seed0", {"seed": 0})
+    regenerated = world("later/world-seed0", {"seed": 0, "config": {"n_targets": 21}})
+    seed1 = world("world-seed1", {"seed": 1})
+    assert demo_env_id(seed0) == demo_env_id(same)
+    assert demo_env_id(seed0).startswith("demo-seed0-")
+    assert demo_env_id(seed1).startswith("demo-seed1-")
+    assert len({demo_env_id(seed0), demo_env_id(regenerated), demo_env_id(seed1)}) == 3
