@@ -14,12 +14,15 @@ from PIL import Image, ImageOps
 from flows.nightly import nightly_flow
 from flows.retrain import photos_changed, retrain_flow
 from flows.run import run_flow
+from tasks.datasets import load_env_data
+from tasks.encoders.versions import PRETRAINED
+from tasks.evaluate.task import evaluate_task
 from tasks.logs.discover import discover_logs
 from tasks.logs.fixtures import sevenscenes_to_log
 from tasks.photos.task import photos_add_task
 from tasks.warehouse.catalog import connect
 from tasks.warehouse.status import stage_status
-from tasks.warehouse.store import read_table
+from tasks.warehouse.store import read_partition, read_table, write_partition
 
 ENV = "home"
 TINY_TRAINING = {"epochs": 1, "input_size": 64, "augment_copies": 1}
@@ -171,3 +174,27 @@ def test_one_more_photo_retrains_and_reevaluates_only(
         assert after.get(stage, 0) == before.get(stage, 0), f"{stage} recomputed"
     assert after["train"] == before["train"] + 1
     assert not photos_changed(warehouse, ENV)
+
+
+def test_an_evaluation_follows_the_embeddings_it_reads(
+    nightly: tuple[Path, Path, Path, dict[str, Any]],
+) -> None:
+    """The pretrained encoder's version never changes, its embeddings may (new embedding
+    code): then its evaluation is a new run, not the cached one. Last in the module: it
+    leaves the pretrained embeddings rewritten."""
+    warehouse = nightly[0]
+    data = load_env_data(warehouse, ENV, "none")
+
+    def evaluate() -> dict[str, Any]:
+        return evaluate_task.fn(warehouse, ENV, "pretrained", PRETRAINED, None, "none", 100,
+                                False, False)
+
+    evaluate()  # current after the photo the previous test added
+    before = evaluate()
+    assert before["cached"]
+    values = {"env_id": ENV, "model_version": PRETRAINED, "map_version": data.map_version}
+    embeddings = read_partition(warehouse, "embeddings", values)
+    write_partition(warehouse, "embeddings", embeddings, "embeddings-of-other-code")
+    after = evaluate()
+    assert not after["cached"] and after["run_id"] != before["run_id"]
+    assert evaluate()["cached"]

@@ -15,7 +15,7 @@ from tasks.encoders.preprocess import EVAL_RESIZE_RATIO
 from tasks.registry import find_model
 from tasks.warehouse.fingerprint import fingerprint_file
 from tasks.warehouse.location import WarehouseRoot, warehouse_file
-from tasks.warehouse.store import read_partition
+from tasks.warehouse.store import partition_fingerprint, read_partition
 
 #: The ImageNet EfficientNet-Lite0 from the weights wheel, without fine-tuning.
 PRETRAINED = "pretrained"
@@ -48,6 +48,20 @@ def encoder_for(warehouse: WarehouseRoot, env_id: str, model_version: str) -> En
 
 def _hyper(row: dict[str, Any], key: str, default: Any) -> Any:
     return json.loads(row["hyperparams_json"]).get(key, default)
+
+
+def embeddings_fingerprint(
+    warehouse: WarehouseRoot, env_id: str, model_version: str, map_version: str
+) -> str:
+    """The fingerprint of one model's embeddings of a map (it changes when embedding does,
+    e.g. with the embedding code, while a model version, "pretrained" above all, may not)."""
+    values = {"env_id": env_id, "model_version": model_version, "map_version": map_version}
+    fp = partition_fingerprint(warehouse, "embeddings", values)
+    if fp is None:
+        raise FileNotFoundError(
+            f"no embeddings of {model_version} for map {map_version}; run `bridgenav embed` first"
+        )
+    return fp
 
 
 def read_embeddings(

@@ -13,7 +13,7 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from tasks.datasets import EnvData, load_env_data
-from tasks.encoders.versions import PRETRAINED, read_embeddings
+from tasks.encoders.versions import PRETRAINED, embeddings_fingerprint, read_embeddings
 from tasks.evaluate.ranking import metrics_from_ranks, rank_queries
 from tasks.evaluate.sift import sift_scores
 from tasks.evaluate.tables import EvalRunInfo, build_eval_tables
@@ -66,6 +66,10 @@ def evaluate_task(
     data = load_env_data(warehouse, env_id, deblur)
     queries, truth = query_set(data)
     inputs = {**data.fingerprints(), "model": model_version or method}
+    if method != "sift":
+        inputs["embeddings"] = embeddings_fingerprint(
+            warehouse, env_id, model_version or PRETRAINED, data.map_version
+        )
     params = {
         "method": method,
         "deblur": deblur,
