@@ -71,19 +71,6 @@ def test_embeddings_are_finite_and_unit_norm() -> None:
     np.testing.assert_allclose(np.linalg.norm(emb, axis=1), 1.0, atol=1e-5)
 
 
-def test_mirrored_embeddings_do_not_change_when_the_image_is_mirrored() -> None:
-    encoder = build_encoder("efficientnet_lite0")
-    rng = np.random.default_rng(1)
-    # 64 px squares at size 56: the eval centre crop drops 4 px on every side, symmetrically
-    images = [rng.integers(0, 256, (64, 64, 3), np.uint8) for _ in range(3)]
-    mirrors = [np.ascontiguousarray(im[:, ::-1]) for im in images]
-    both = embed_images(encoder, images + mirrors, size=56)
-    np.testing.assert_allclose(both[:3], both[3:], atol=1e-4)
-    np.testing.assert_allclose(np.linalg.norm(both, axis=1), 1.0, atol=1e-5)
-    plain = embed_images(encoder, images + mirrors, size=56, mirrored=False)
-    assert float(np.abs(plain[:3] - plain[3:]).max()) > 1e-2
-
-
 def test_centre_square_takes_the_middle_of_the_short_side() -> None:
     image = np.arange(6 * 10 * 3, dtype=np.uint8).reshape(6, 10, 3)
     half = centre_square(image, 0.5)

@@ -21,13 +21,8 @@ def embed_images(
     batch_size: int = 64,
     device: torch.device | None = None,
     progress: bool = False,
-    mirrored: bool = True,
 ) -> NDArray[np.float32]:
-    """N x D float32, unit rows; eval-time preprocessing (short side, centre crop) at `size`.
-
-    mirrored: each row is the normalised sum of the embeddings of the image and of its
-    left-right mirror (the test-time flip of image retrieval), so that which way an object
-    faces matters less; the training augmentation has no flip."""
+    """N x D float32, unit rows; eval-time preprocessing (short side, centre crop) at `size`."""
     target = device or default_device()
     encoder = encoder.to(target).eval()
     encoder.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
@@ -40,9 +35,6 @@ def embed_images(
             batch = preprocess(images[start : start + batch_size], size, train=False)
             batch = batch.to(target).contiguous(memory_format=torch.channels_last)
             feats = F.normalize(encoder(batch).float(), dim=1)
-            if mirrored:
-                flipped = F.normalize(encoder(batch.flip(3)).float(), dim=1)
-                feats = F.normalize(feats + flipped, dim=1)
             out[start : start + len(batch)] = feats.cpu().numpy()
     return out
 
