@@ -40,7 +40,7 @@ def embed_images(
 
 
 #: Centre squares a photo is embedded at, as fractions of its short side (1.0: the whole photo).
-PHOTO_SCALES = (2**-0.5, 0.5, 2**-1.5)
+PHOTO_SCALES = (1.0, 2**-0.5, 0.5)
 
 
 def centre_square(image: Image, fraction: float) -> Image:
@@ -67,10 +67,8 @@ def embed_photos(
     """Unit rows: the normalised mean of a photo's embeddings at centre squares of `scales`.
 
     A phone photo frames its object in the middle with the room around it, where a robot crop
-    is a tight box. Framed as people do (the demo world's photographer: 1.7 object sizes away,
-    at least 40 cm, 67 degrees across the long side) an object of 10 cm or more spans a quarter
-    to 0.6 of the short side, which the default squares (1/sqrt(2) apart, as in CNN image
-    retrieval's multi-scale sets) bracket; the whole photo, mostly room, is left out."""
+    is a tight box; the smaller squares bring the object's scale closer to a crop's. Scales
+    1, 1/sqrt(2), 1/2 are the usual multi-scale set of CNN image retrieval."""
     total = np.zeros((len(photos), encoder.feature_dim), dtype=np.float32)
     for fraction in scales:
         views = [photo_view(p, fraction) for p in photos]
