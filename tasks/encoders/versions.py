@@ -58,10 +58,14 @@ def embeddings_fingerprint(
     values = {"env_id": env_id, "model_version": model_version, "map_version": map_version}
     fp = partition_fingerprint(warehouse, "embeddings", values)
     if fp is None:
-        raise FileNotFoundError(
-            f"no embeddings of {model_version} for map {map_version}; run `bridgenav embed` first"
-        )
+        raise _no_embeddings(model_version, map_version)
     return fp
+
+
+def _no_embeddings(model_version: str, map_version: str) -> FileNotFoundError:
+    return FileNotFoundError(
+        f"no embeddings of {model_version} for map {map_version}; run `bridgenav embed` first"
+    )
 
 
 def read_embeddings(
@@ -74,9 +78,7 @@ def read_embeddings(
         {"env_id": env_id, "model_version": model_version, "map_version": map_version},
     )
     if t.num_rows == 0:
-        raise FileNotFoundError(
-            f"no embeddings of {model_version} for map {map_version}; run `bridgenav embed` first"
-        )
+        raise _no_embeddings(model_version, map_version)
     dim = len(t["vector"][0].as_py())
     flat = t["vector"].combine_chunks().flatten().to_numpy().reshape(-1, dim)
     return dict(zip(t["item_id"].to_pylist(), flat, strict=True))
