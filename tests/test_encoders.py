@@ -79,9 +79,9 @@ def test_centre_square_takes_the_middle_of_the_short_side() -> None:
     assert centre_square(image, 1.0).shape == (6, 6, 3)
 
 
-def test_photo_embedding_is_closer_to_a_tight_crop_of_its_centred_object() -> None:
-    """A photo holding an object in its middle with clutter around it, as a phone takes it,
-    against a tight crop of the object, as the robot cuts it."""
+def _object_in_clutter() -> tuple[np.ndarray, np.ndarray]:
+    """A 96 px object (checks and a disc) and a 640 x 480 photo holding it in its middle with
+    clutter around it."""
     yy, xx = np.mgrid[0:96, 0:96]
     obj = np.where(((yy // 16 + xx // 16) % 2 == 0)[..., None], [220, 30, 30], [240, 220, 40])
     obj[(yy - 48) ** 2 + (xx - 48) ** 2 < 20**2] = [30, 160, 60]
@@ -89,6 +89,13 @@ def test_photo_embedding_is_closer_to_a_tight_crop_of_its_centred_object() -> No
     coarse = np.random.default_rng(3).integers(60, 200, (12, 16, 3), dtype=np.uint8)
     photo = cv2.resize(coarse, (640, 480), interpolation=cv2.INTER_CUBIC)
     photo[192:288, 272:368] = obj
+    return obj, photo
+
+
+def test_photo_embedding_is_closer_to_a_tight_crop_of_its_centred_object() -> None:
+    """A photo holding an object in its middle with clutter around it, as a phone takes it,
+    against a tight crop of the object, as the robot cuts it."""
+    obj, photo = _object_in_clutter()
     encoder = build_encoder("efficientnet_lite0")
     crop = embed_images(encoder, [obj], size=96)[0]
     whole = embed_images(encoder, [photo], size=96)[0]
@@ -97,6 +104,23 @@ def test_photo_embedding_is_closer_to_a_tight_crop_of_its_centred_object() -> No
     assert float(multi[0] @ crop) > float(whole @ crop) + 0.01
     single = embed_photos(encoder, [photo], size=96, scales=(1.0,))
     np.testing.assert_allclose(single[0], whole, atol=1e-6)
+
+
+def test_a_photo_the_object_fills_is_embedded_whole() -> None:
+    """Given the crops it is matched against, a close-up (here the crop's own image) keeps its
+    whole-frame embedding; a photo with room around its object keeps the centre squares'."""
+    obj, photo = _object_in_clutter()
+    encoder = build_encoder("efficientnet_lite0")
+    noise = np.random.default_rng(5).integers(0, 255, (2, 96, 96, 3), dtype=np.uint8)
+    crops = embed_images(encoder, [obj, *noise], size=96)
+    centre_only = embed_photos(encoder, [obj, photo], size=96)
+    chosen = embed_photos(encoder, [obj, photo], size=96, crops=crops)
+    np.testing.assert_allclose(chosen[0], crops[0], atol=1e-5)
+    np.testing.assert_allclose(chosen[1], centre_only[1], atol=1e-6)
+    assert float(centre_only[0] @ crops[0]) < 0.99
+    # with a margin no close-up can clear, every photo keeps its centre squares
+    kept = embed_photos(encoder, [obj, photo], size=96, crops=crops, close_up_margin=2.0)
+    np.testing.assert_allclose(kept, centre_only, atol=1e-6)
 
 
 def test_preprocess_geometry_and_range() -> None:

@@ -212,11 +212,13 @@ def test_photo_of_a_crop_source_finds_its_instance_and_a_free_goal(
 
     assert (result.in_map, result.instance_id, result.top[0].instance_id) == (True, 2, 2)
     assert result.top[0].object_name == "square"
-    # The query is embedded as a photo (centre squares), so even its own crop is no exact match.
+    # The object fills the photo, so it is embedded whole (a close-up), not by its centre
+    # squares, and meets its own crop exactly.
     encoder = build_encoder("efficientnet_lite0")
-    as_photo = embed_photos(encoder, [load_photo(photo).rgb], size=PRETRAINED_SIZE)[0]
+    centre = embed_photos(encoder, [load_photo(photo).rgb], size=PRETRAINED_SIZE)[0]
     as_crop = embed_images(encoder, [decode_rgb(built.crop_jpegs["c2-0"])], size=PRETRAINED_SIZE)
-    assert result.top[0].score >= float(as_photo @ as_crop[0]) - 1e-5
+    assert result.top[0].score == pytest.approx(1.0, abs=1e-4)
+    assert float(centre @ as_crop[0]) < 0.99
     assert result.top[0].score > result.top[1].score + 0.05
     assert [c.score for c in result.top] == sorted((c.score for c in result.top), reverse=True)
     assert len(result.top) == len(INSTANCES)  # fewer instances than top_k

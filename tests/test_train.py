@@ -65,6 +65,11 @@ def toy_image(instance: int, robot: bool, rng: np.random.Generator, size: int = 
     return out
 
 
+#: The toy's photos frame their shape as tightly as its crops do (its gap is blur, darkness and
+#: noise), and _mrr embeds them whole, so training uses them whole too.
+TOY_PHOTO_SCALES = (1.0,)
+
+
 def toy_data(crops_per: int, photos_per: int, seed: int = 0) -> TrainData:
     rng = np.random.default_rng(seed)
     ids = [i for i in range(N_TOY) for _ in range(crops_per)]
@@ -324,6 +329,7 @@ def test_crossia_bridges_a_toy_domain_gap(tmp_path: Path, feature_cache: str) ->
         batch_size=16,
         seed=0,
         feature_cache=feature_cache,  # type: ignore[arg-type]
+        photo_scales=TOY_PHOTO_SCALES,
     )
     before = _mrr(build_encoder("efficientnet_lite0"), queries, data, cfg.eval_size)
     result = train_encoder(data, cfg)
@@ -345,7 +351,8 @@ def test_crossia_dann_stays_stable_and_bridges_a_toy_domain_gap(tmp_path: Path) 
     data = toy_data(crops_per=8, photos_per=2, seed=0)
     queries = toy_data(crops_per=1, photos_per=3, seed=1)
     cfg = TrainConfig(method="crossia_dann", input_size=64, epochs=8, batch_size=16, seed=0,
-                      feature_cache="augmented", cache_precision="float32")
+                      feature_cache="augmented", cache_precision="float32",
+                      photo_scales=TOY_PHOTO_SCALES)
     before = _mrr(build_encoder("efficientnet_lite0"), queries, data, cfg.eval_size)
     result = train_encoder(data, cfg)
     domains = [e.domain for e in result.curve]

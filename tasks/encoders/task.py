@@ -35,12 +35,11 @@ def embed_task(
         crops = [decode_rgb(b) for b in data.crops["jpeg"].to_pylist()]
         photos = [decode_rgb(b) for b in data.photo_jpegs(data.photos["photo_id"].to_pylist())]
         model = encoder.load()
-        vecs = np.concatenate(
-            [
-                embed_images(model, crops, size=encoder.size, progress=progress),
-                embed_photos(model, photos, size=encoder.size, progress=progress),
-            ]
+        crop_vecs = embed_images(model, crops, size=encoder.size, progress=progress)
+        photo_vecs = embed_photos(
+            model, photos, size=encoder.size, crops=crop_vecs, progress=progress
         )
+        vecs = np.concatenate([crop_vecs, photo_vecs])
         ids = data.crops["crop_id"].to_pylist() + data.photos["photo_id"].to_pylist()
         n = len(ids)
         flat = pa.array(np.ascontiguousarray(vecs).reshape(-1), pa.float32())

@@ -77,7 +77,7 @@ class LocateContext:
             return {}
 
     def embed_photos(self, photos: list[Image]) -> F32:
-        return embed_photos(self.encoder, photos, size=self.size)
+        return embed_photos(self.encoder, photos, size=self.size, crops=self.crop_vectors)
 
     def vectors(
         self, ids: list[str], jpegs: Callable[[], list[bytes]], photos: bool = False

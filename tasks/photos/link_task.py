@@ -63,8 +63,8 @@ def retrieval_links(
     encoder = build_encoder("efficientnet_lite0")
     imgs = [decode_rgb(b) for b in photos["image_jpeg"].to_pylist()]
     crop_imgs = [decode_rgb(b) for b in crops["jpeg"].to_pylist()]
-    photo_vecs = embed_photos(encoder, imgs, size=PRETRAINED_SIZE)
     crop_vecs = embed_images(encoder, crop_imgs, size=PRETRAINED_SIZE)
+    photo_vecs = embed_photos(encoder, imgs, size=PRETRAINED_SIZE, crops=crop_vecs)
     names = photos["object_name"].to_pylist()
     per_object = {
         n: photo_vecs[[i for i, m in enumerate(names) if m == n]] for n in sorted(set(names))
