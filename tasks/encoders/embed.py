@@ -59,7 +59,7 @@ def photo_view(photo: Image, fraction: float) -> Image:
 #: A photo whose whole frame matches its best crop by more than this (cosine) above its centre
 #: squares is taken for a close-up and embedded whole. Measured on the demo worlds (seeds 0, 1;
 #: CrossIA and pretrained): query photos, which show the room around their object, beat it by
-#: at most 0.21 and by 0.11 in 99 of 100; crops used as photos beat it by 0.20-0.32 (median).
+#: at most 0.21 and by 0.12 in 99 of 100; crops used as photos beat it by 0.20-0.32 (median).
 CLOSE_UP_MARGIN = 0.15
 
 
@@ -75,7 +75,7 @@ def embed_photos(
 ) -> NDArray[np.float32]:
     """Unit rows: the normalised mean of a photo's embeddings at centre squares of `scales`,
     or, given the embeddings of the crops it will be matched against, its whole-frame embedding
-    when that is a close-up (see choose_close_ups).
+    when that is a close-up (see choose_close_ups; not when `scales` holds the whole photo).
 
     A phone photo frames its object in the middle with the room around it, where a robot crop
     is a tight box. Framed as people do (the demo world's photographer: 1.7 object sizes away,
