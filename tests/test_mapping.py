@@ -7,6 +7,7 @@ poses, which is what the depth check in render_instance_mask is for.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -222,19 +223,31 @@ def test_instances_longer_than_the_limit_are_dropped_as_structure(
 PATCH = ((0.3, 0.5), (0.15, 0.35))  # x and y range of a bare stretch of the table top
 
 
-def with_table_patch(labels: NDArray[np.int32], depth: NDArray[np.float32],
-                     pose: NDArray[np.float64]) -> NDArray[np.int32]:
-    """The labels with the table top inside PATCH as one more segment, as a segmentation that
-    cut a surface at a colour edge would give; it runs on flush with the table all round."""
+TableRegion = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.bool_]]
+
+
+def with_table_segment(labels: NDArray[np.int32], depth: NDArray[np.float32],
+                       pose: NDArray[np.float64], region: TableRegion) -> NDArray[np.int32]:
+    """The labels with the bare table top where ``region(x, y)`` holds as one more segment, as a
+    segmentation that cut a surface at a colour edge would give; it runs on flush with the table
+    all round."""
     fx, fy, cx, cy = INTRINSICS
     v, u = np.mgrid[0:H, 0:W]
     cam = np.stack([(u - cx) / fx * depth, (v - cy) / fy * depth, depth], axis=-1)
     world = cam @ pose[:3, :3].T + pose[:3, 3]
-    (x0, x1), (y0, y1) = PATCH
     inside = (depth > 0) & (np.abs(world[..., 2] - TABLE_TOP) < 0.005)
-    inside &= (world[..., 0] > x0) & (world[..., 0] < x1)
-    inside &= (world[..., 1] > y0) & (world[..., 1] < y1)
+    inside &= region(world[..., 0], world[..., 1])
     return np.where(inside & (labels == 0), labels.max(initial=0) + 1, labels).astype(np.int32)
+
+
+def in_patch(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.bool_]:
+    (x0, x1), (y0, y1) = PATCH
+    return (x > x0) & (x < x1) & (y > y0) & (y < y1)
+
+
+def with_table_patch(labels: NDArray[np.int32], depth: NDArray[np.float32],
+                     pose: NDArray[np.float64]) -> NDArray[np.int32]:
+    return with_table_segment(labels, depth, pose, in_patch)
 
 
 def test_a_patch_cut_out_of_a_surface_is_dropped_but_objects_stay(
@@ -251,9 +264,8 @@ def test_a_patch_cut_out_of_a_surface_is_dropped_but_objects_stay(
         maps[rule] = m
 
     def patch_instances(m: InstanceMap) -> list[int]:
-        (x0, x1), (y0, y1) = PATCH
         return [s.instance_id for s in m.instances()
-                if x0 < s.centroid[0] < x1 and y0 < s.centroid[1] < y1]
+                if in_patch(np.array(s.centroid[0]), np.array(s.centroid[1]))]
 
     everything = maps[None]
     patch = patch_instances(everything)
@@ -358,6 +370,34 @@ def test_free_floor_point_near_each_instance(built: InstanceMap) -> None:
         # not under the table (0.6 x 0.4 half extents) and on the floor
         assert abs(goal[0]) > 0.6 or abs(goal[1]) > 0.4
         assert goal[2] == pytest.approx(built.floor_z())
+
+
+def ring_around_object_5(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """The table top within 3 cm of object 5's footprint (0.16 x 0.1 m centred on (0, -0.1))."""
+    dx, dy = np.abs(x), np.abs(y + 0.1)
+    return (dx < 0.11) & (dy < 0.08) & ((dx > 0.08) | (dy > 0.05))
+
+
+def test_a_flush_piece_touching_an_object_is_dropped_not_joined(
+    scene: Scene, frames: list[Frame]
+) -> None:
+    # A segmentation that cuts the table top round an object's foot into one more segment in
+    # every frame: the piece touches the object all round, but is flush with the table.
+    m = InstanceMap(MapConfig())
+    rng = np.random.default_rng(0)
+    for labels, depth, pose in frames:
+        ring = with_table_segment(corrupt(labels, rng), depth, pose, ring_around_object_5)
+        m.integrate(ring, depth, INTRINSICS, pose)
+    m.finalize()
+    ijk, ids = m.instance_voxels()
+    gt_ijk, gt_ids = gt_voxels(scene, m.config.voxel_size)
+    result = match_instances(ijk, ids, gt_ijk, gt_ids, m.config.voxel_size)
+    assert result["precision"] == 1.0 and result["recall"] == 1.0
+    inst = gt_to_instance(scene, m)[5]
+    centres = (ijk[ids == inst] + 0.5) * m.config.voxel_size
+    beyond_foot = (np.abs(centres[:, 0]) > 0.1) | (np.abs(centres[:, 1] + 0.1) > 0.07)
+    on_ring = beyond_foot & (centres[:, 2] < TABLE_TOP + 0.02)
+    assert not on_ring.any(), f"{int(on_ring.sum())} voxels of the table ring joined object 5"
 
 
 def test_voxel_keys_round_trip() -> None:

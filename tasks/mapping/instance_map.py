@@ -314,8 +314,8 @@ class InstanceMap:
         self._co_occurrence = merged
 
     def finalize(self) -> None:
-        """Merge co-occurring instances, drop rare or small ones, join touching ones, renumber
-        densely 1..K."""
+        """Merge co-occurring instances, drop rare, small or flush ones, join touching ones,
+        renumber densely 1..K."""
         self._merge_co_occurring()
         labelled = (self._labels > 0) & (self._conf > 0)
         if self.config.cluster_gap_voxels > 0:
@@ -329,12 +329,14 @@ class InstanceMap:
             and counts[inst] >= self.config.min_voxels
             and not too_long[inst]
         ]
+        # Flush pieces go before the join: a piece of wall touching an object would otherwise
+        # join it, and the object's outline would carry the piece past the rule.
+        if self.config.min_outline_steps is not None:
+            survivors = [i for i in survivors if self._stands_out(i, self.config.min_outline_steps)]
         if self.config.merge_touching_contact is not None:
             survivors = self._join_touching(
                 labelled, survivors, self.config.merge_touching_contact
             )
-        if self.config.min_outline_steps is not None:
-            survivors = [i for i in survivors if self._stands_out(i, self.config.min_outline_steps)]
         renumber = np.zeros(self._next_id, dtype=np.int32)
         renumber[survivors] = np.arange(1, len(survivors) + 1, dtype=np.int32)
         new_labels = np.where(labelled, renumber[self._labels], 0)
