@@ -57,7 +57,12 @@ class TrainConfig(BaseModel):
     input_size: int = Field(
         default=192, ge=32, description="train-time square side; embeddings use eval_size"
     )
-    epochs: int = Field(default=8, ge=1)
+    epochs: int = Field(
+        default=12,
+        ge=1,
+        description="chosen on the seed-1 demo world: 5-shot CrossIA SR 0.906 at 8 epochs, "
+        "0.942 at 12 (about 50 s an epoch on 2 CPU cores)",
+    )
     batch_size: int = Field(default=32, ge=2)
     lr: float = Field(default=0.1, gt=0, description=f"learning rate at batch {LR_REFERENCE_BATCH}")
     momentum: float = 0.9
