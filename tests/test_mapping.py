@@ -245,11 +245,6 @@ def in_patch(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.bool_
     return (x > x0) & (x < x1) & (y > y0) & (y < y1)
 
 
-def with_table_patch(labels: NDArray[np.int32], depth: NDArray[np.float32],
-                     pose: NDArray[np.float64]) -> NDArray[np.int32]:
-    return with_table_segment(labels, depth, pose, in_patch)
-
-
 def test_a_patch_cut_out_of_a_surface_is_dropped_but_objects_stay(
     scene: Scene, frames: list[Frame]
 ) -> None:
@@ -258,8 +253,8 @@ def test_a_patch_cut_out_of_a_surface_is_dropped_but_objects_stay(
         rng = np.random.default_rng(0)
         m = InstanceMap(MapConfig(min_outline_steps=rule))
         for labels, depth, pose in frames:
-            m.integrate(with_table_patch(corrupt(labels, rng), depth, pose), depth, INTRINSICS,
-                        pose)
+            patched = with_table_segment(corrupt(labels, rng), depth, pose, in_patch)
+            m.integrate(patched, depth, INTRINSICS, pose)
         m.finalize()
         maps[rule] = m
 
