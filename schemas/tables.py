@@ -339,6 +339,24 @@ _SPECS = [
         "L2-normalised embeddings of crops and photos, keyed by model version.",
     ),
     TableSpec(
+        "photo_framing",
+        1,
+        pa.schema(
+            [
+                ROBOT_OPT,
+                ENV,
+                _f("map_version", pa.string()),  # the map whose crops the photos were judged by
+                _f("photo_id", pa.string()),
+                _f("close_up", pa.bool_()),  # embedded whole, not by its centre squares
+                _f("whole_score", pa.float32()),  # best crop cosine of the whole frame
+                _f("centre_score", pa.float32()),  # ... of the centre squares' mean
+                FP,
+            ]
+        ),
+        ("env_id", "map_version"),
+        "Per photo: whether it is a close-up, judged by the pretrained encoder for every model.",
+    ),
+    TableSpec(
         "eval_runs",
         1,
         pa.schema(

@@ -18,6 +18,9 @@ IMPORT_CROPS = StageSpec(
 TRAIN = StageSpec(
     "train", ("tasks/train", "tasks/encoders", "tasks/datasets", *_COMMON), ("models",)
 )
+FRAMING = StageSpec(
+    "framing", ("tasks/encoders", "tasks/datasets", *_COMMON), ("photo_framing",)
+)
 EMBED = StageSpec("embed", ("tasks/encoders", "tasks/datasets", *_COMMON), ("embeddings",))
 EVALUATE = StageSpec(
     "evaluate",
@@ -27,7 +30,8 @@ EVALUATE = StageSpec(
 
 STAGES: dict[str, StageSpec] = {
     s.name: s
-    for s in (INGEST, POSES, DEBLUR, SEGMENT, MAP, CROPS, IMPORT_CROPS, TRAIN, EMBED, EVALUATE)
+    for s in (INGEST, POSES, DEBLUR, SEGMENT, MAP, CROPS, IMPORT_CROPS, TRAIN, FRAMING, EMBED,
+              EVALUATE)
 }
 #: Stage order of `bridgenav run`; forcing one stage forces every later one.
 PIPELINE_ORDER = ("ingest", "poses", "deblur", "segment", "map", "crops")

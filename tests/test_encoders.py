@@ -16,6 +16,7 @@ from tasks.encoders.build import lite0_weights_path
 from tasks.encoders.checkpoints import load_strict, read_state_dict, split_checkpoint
 from tasks.encoders.efficientnet_lite import EfficientNetLite0
 from tasks.encoders.embed import centre_square
+from tasks.encoders.framing import CLOSE_UP_MARGIN, frame_photos
 from tasks.encoders.resnet import ResNet
 from tasks.train import heads
 
@@ -106,21 +107,34 @@ def test_photo_embedding_is_closer_to_a_tight_crop_of_its_centred_object() -> No
     np.testing.assert_allclose(single[0], whole, atol=1e-6)
 
 
-def test_a_photo_the_object_fills_is_embedded_whole() -> None:
-    """Given the crops it is matched against, a close-up (here the crop's own image) keeps its
-    whole-frame embedding; a photo with room around its object keeps the centre squares'."""
+def test_a_photo_the_object_fills_is_judged_a_close_up_and_embedded_whole() -> None:
+    """Against the crops it is matched with, a close-up (here the crop's own image) is judged
+    so and keeps its whole-frame embedding; a photo with room around its object keeps the
+    centre squares'. Another encoder embeds the views the reference encoder chose."""
     obj, photo = _object_in_clutter()
     encoder = build_encoder("efficientnet_lite0")
     noise = np.random.default_rng(5).integers(0, 255, (2, 96, 96, 3), dtype=np.uint8)
     crops = embed_images(encoder, [obj, *noise], size=96)
     centre_only = embed_photos(encoder, [obj, photo], size=96)
-    chosen = embed_photos(encoder, [obj, photo], size=96, crops=crops)
-    np.testing.assert_allclose(chosen[0], crops[0], atol=1e-5)
-    np.testing.assert_allclose(chosen[1], centre_only[1], atol=1e-6)
+    framed = frame_photos([obj, photo], crops, encoder, size=96)
+    assert framed.close_up.tolist() == [True, False]
+    assert framed.whole_score[0] == pytest.approx(1.0, abs=1e-5)
+    assert framed.whole_score[0] > framed.centre_score[0] + CLOSE_UP_MARGIN
+    np.testing.assert_allclose(framed.vectors[0], crops[0], atol=1e-5)
+    np.testing.assert_allclose(framed.vectors[1], centre_only[1], atol=1e-6)
     assert float(centre_only[0] @ crops[0]) < 0.99
     # with a margin no close-up can clear, every photo keeps its centre squares
-    kept = embed_photos(encoder, [obj, photo], size=96, crops=crops, close_up_margin=2.0)
-    np.testing.assert_allclose(kept, centre_only, atol=1e-6)
+    kept = frame_photos([obj, photo], crops, encoder, size=96, margin=2.0)
+    assert not kept.close_up.any()
+    np.testing.assert_allclose(kept.vectors, centre_only, atol=1e-6)
+
+    torch.manual_seed(0)
+    other = build_encoder("resnet18")
+    chosen = embed_photos(other, [obj, photo], size=96, close_up=framed.close_up)
+    np.testing.assert_allclose(chosen[0], embed_images(other, [obj], size=96)[0], atol=1e-5)
+    np.testing.assert_allclose(chosen[1], embed_photos(other, [photo], size=96)[0], atol=1e-5)
+    with pytest.raises(ValueError, match="marks 1 photos, not 2"):
+        embed_photos(other, [obj, photo], size=96, close_up=np.array([True]))
 
 
 def test_preprocess_geometry_and_range() -> None:

@@ -56,26 +56,17 @@ def photo_view(photo: Image, fraction: float) -> Image:
     return photo if fraction == 1.0 else centre_square(photo, fraction)
 
 
-#: A photo whose whole frame matches its best crop by more than this (cosine) above its centre
-#: squares is taken for a close-up and embedded whole. Measured on the demo worlds (seeds 0, 1;
-#: CrossIA and pretrained): query photos, which show the room around their object, beat it by
-#: at most 0.21 and by 0.12 in 99 of 100; crops used as photos beat it by 0.20-0.32 (median).
-CLOSE_UP_MARGIN = 0.15
-
-
 def embed_photos(
     encoder: Encoder,
     photos: list[Image],
     size: int = 224,
     scales: tuple[float, ...] = PHOTO_SCALES,
-    crops: NDArray[np.float32] | None = None,
-    close_up_margin: float = CLOSE_UP_MARGIN,
+    close_up: NDArray[np.bool_] | None = None,
     device: torch.device | None = None,
     progress: bool = False,
 ) -> NDArray[np.float32]:
     """Unit rows: the normalised mean of a photo's embeddings at centre squares of `scales`,
-    or, given the embeddings of the crops it will be matched against, its whole-frame embedding
-    when that is a close-up (see choose_close_ups; not when `scales` holds the whole photo).
+    or its whole-frame embedding where `close_up` marks it (see framing.frame_photos).
 
     A phone photo frames its object in the middle with the room around it, where a robot crop
     is a tight box. Framed as people do (the demo world's photographer: 1.7 object sizes away,
@@ -88,28 +79,11 @@ def embed_photos(
         views = [photo_view(p, fraction) for p in photos]
         total += embed_images(encoder, views, size=size, device=device, progress=progress)
     norms = np.linalg.norm(total, axis=1, keepdims=True)
-    centre = np.asarray(total / np.maximum(norms, 1e-12), dtype=np.float32)
-    if crops is None or len(crops) == 0 or len(photos) == 0 or 1.0 in scales:
-        return centre
-    whole = embed_images(encoder, photos, size=size, device=device, progress=progress)
-    return choose_close_ups(whole, centre, crops, close_up_margin)
-
-
-def choose_close_ups(
-    whole: NDArray[np.float32],
-    centre: NDArray[np.float32],
-    crops: NDArray[np.float32],
-    margin: float = CLOSE_UP_MARGIN,
-) -> NDArray[np.float32]:
-    """Per photo, the whole-frame row where its best crop similarity beats the centre row's by
-    more than `margin` (the object fills the photo), else the centre row."""
-    close = _best_similarity(whole, crops) > _best_similarity(centre, crops) + margin
-    return np.where(close[:, None], whole, centre).astype(np.float32)
-
-
-def _best_similarity(rows: NDArray[np.float32], crops: NDArray[np.float32]) -> NDArray[np.float32]:
-    """Each row's highest dot product with a crop, a block of rows at a time (bounded memory)."""
-    out = np.empty(len(rows), dtype=np.float32)
-    for start in range(0, len(rows), 256):
-        out[start : start + 256] = (rows[start : start + 256] @ crops.T).max(axis=1)
+    out = np.asarray(total / np.maximum(norms, 1e-12), dtype=np.float32)
+    if close_up is not None and len(close_up) != len(photos):
+        raise ValueError(f"close_up marks {len(close_up)} photos, not {len(photos)}")
+    if close_up is not None and close_up.any():
+        idx = np.flatnonzero(close_up)
+        whole = [photos[i] for i in idx]
+        out[idx] = embed_images(encoder, whole, size=size, device=device, progress=progress)
     return out

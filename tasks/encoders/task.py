@@ -11,6 +11,7 @@ from prefect.cache_policies import NO_CACHE
 
 from tasks.datasets import load_env_data
 from tasks.encoders.embed import embed_images, embed_photos
+from tasks.encoders.framing_stage import photo_framing
 from tasks.encoders.versions import encoder_for
 from tasks.frame_codec import decode_rgb
 from tasks.stage_specs import EMBED
@@ -30,17 +31,18 @@ def embed_task(
     data = load_env_data(warehouse, env_id, deblur)
     encoder = encoder_for(warehouse, env_id, model_version)
     values = {"env_id": env_id, "model_version": model_version, "map_version": data.map_version}
+    framing = photo_framing(warehouse, data, force=force, progress=progress)
+    photo_ids = data.photos["photo_id"].to_pylist()
 
     def compute(fp: str) -> tuple[dict[str, pa.Table], dict[str, Any]]:
         crops = [decode_rgb(b) for b in data.crops["jpeg"].to_pylist()]
-        photos = [decode_rgb(b) for b in data.photo_jpegs(data.photos["photo_id"].to_pylist())]
+        photos = [decode_rgb(b) for b in data.photo_jpegs(photo_ids)]
         model = encoder.load()
         crop_vecs = embed_images(model, crops, size=encoder.size, progress=progress)
-        photo_vecs = embed_photos(
-            model, photos, size=encoder.size, crops=crop_vecs, progress=progress
-        )
+        photo_vecs = embed_photos(model, photos, size=encoder.size,
+                                  close_up=framing.mask(photo_ids), progress=progress)
         vecs = np.concatenate([crop_vecs, photo_vecs])
-        ids = data.crops["crop_id"].to_pylist() + data.photos["photo_id"].to_pylist()
+        ids = data.crops["crop_id"].to_pylist() + photo_ids
         n = len(ids)
         flat = pa.array(np.ascontiguousarray(vecs).reshape(-1), pa.float32())
         table = pa.table(
@@ -67,7 +69,8 @@ def embed_task(
         warehouse,
         EMBED,
         StageKey(env_id),
-        inputs={**data.fingerprints(), "weights": encoder.weights_fp},
+        inputs={**data.fingerprints(), "weights": encoder.weights_fp,
+                "framing": framing.fingerprint},
         params={"size": encoder.size, "deblur": deblur},
         seed=None,
         compute=compute,

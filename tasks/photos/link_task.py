@@ -18,8 +18,8 @@ from tasks.benchmark.ground_truth import (
     match_map,
 )
 from tasks.datasets import current_map_version
-from tasks.encoders.build import build_encoder
-from tasks.encoders.embed import embed_images, embed_photos
+from tasks.encoders.embed import embed_images
+from tasks.encoders.framing import frame_photos, reference_encoder
 from tasks.encoders.versions import PRETRAINED_SIZE
 from tasks.frame_codec import decode_rgb
 from tasks.photos.carry import carried_manual_links
@@ -60,11 +60,11 @@ def retrieval_links(
     )
     if photos.num_rows == 0 or crops.num_rows == 0:
         return [], {}
-    encoder = build_encoder("efficientnet_lite0")
+    encoder = reference_encoder()
     imgs = [decode_rgb(b) for b in photos["image_jpeg"].to_pylist()]
     crop_imgs = [decode_rgb(b) for b in crops["jpeg"].to_pylist()]
     crop_vecs = embed_images(encoder, crop_imgs, size=PRETRAINED_SIZE)
-    photo_vecs = embed_photos(encoder, imgs, size=PRETRAINED_SIZE, crops=crop_vecs)
+    photo_vecs = frame_photos(imgs, crop_vecs, encoder, size=PRETRAINED_SIZE).vectors
     names = photos["object_name"].to_pylist()
     per_object = {
         n: photo_vecs[[i for i, m in enumerate(names) if m == n]] for n in sorted(set(names))
@@ -116,7 +116,7 @@ def link_photos_task(
         "photos": sorted(set(photos["fingerprint"].to_pylist())),
         "truth": fingerprint_file(ground_truth / "gt" / "objects.json") if ground_truth else None,
         "overrides": fingerprint_file(overrides) if overrides else None,
-        "code": source_fingerprint("tasks/photos", "tasks/benchmark"),
+        "code": source_fingerprint("tasks/photos", "tasks/benchmark", "tasks/encoders"),
     }
     input_fp = fingerprint_json(inputs)
     values = {"env_id": env_id, "map_version": map_version}

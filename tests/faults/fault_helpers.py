@@ -45,6 +45,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "photo_links": ("env_id", "map_version", "object_name"),
     "models": ("env_id", "model_version"),
     "embeddings": ("env_id", "model_version", "map_version", "item_kind", "item_id"),
+    "photo_framing": ("env_id", "map_version", "photo_id"),
     "eval_runs": ("env_id", "run_id"),
     "eval_ranks": ("env_id", "run_id", "query_id"),
     "eval_results": ("env_id", "run_id"),

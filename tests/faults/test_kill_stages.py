@@ -1,6 +1,6 @@
 """A run SIGKILLed inside any stage, then re-run, ends exactly as an uninterrupted run.
 
-Every stage of `run` and the train / embed / evaluate stages of `nightly` are killed at two
+Every stage of `run` and the train / framing / embed / evaluate stages of `nightly` are killed at two
 failpoints each: once its tables are computed but none is written, and once a partition file
 is complete under its temporary name (for stages writing several tables, after the first is in
 place).  Each killed run starts from what the kills before it left, as a crashed nightly job
@@ -63,10 +63,12 @@ _PERCEPTION = ("ingest", "poses", "deblur", "segment", "map", "crops")
 NIGHTLY_KILLS = [
     ("write:models:temp", "train", _PERCEPTION),  # weights saved, registry row not yet
     ("write:models:renamed", "train", _PERCEPTION),  # registered, the run not yet recorded
-    ("stage:embed:computed", "embed", (*_PERCEPTION, "train")),
-    ("write:embeddings:temp", "embed", (*_PERCEPTION, "train")),
-    ("stage:evaluate:computed", "evaluate", (*_PERCEPTION, "train")),
-    ("write:eval_results:temp", "evaluate", (*_PERCEPTION, "train")),  # runs and ranks written
+    ("stage:framing:computed", "framing", (*_PERCEPTION, "train")),
+    ("write:photo_framing:temp", "framing", (*_PERCEPTION, "train")),
+    ("stage:embed:computed", "embed", (*_PERCEPTION, "train", "framing")),
+    ("write:embeddings:temp", "embed", (*_PERCEPTION, "train", "framing")),
+    ("stage:evaluate:computed", "evaluate", (*_PERCEPTION, "train", "framing")),
+    ("write:eval_results:temp", "evaluate", (*_PERCEPTION, "train", "framing")),  # runs and ranks written
 ]
 LEARN_TABLES = {"train": ("models",), "link": ("photos", "photo_links")}
 
@@ -146,7 +148,8 @@ def test_the_uninterrupted_run_is_clean(reference: dict[str, Any]) -> None:
     assert replaced_partitions_with_several_files(wh) == []
     counts = readers_agree(wh)
     for table in ("frames", "deblurred", "segments", "voxels", "instances", "crops", "photos",
-                  "photo_links", "models", "embeddings", "eval_runs", "eval_ranks",
+                  "photo_links", "models", "photo_framing", "embeddings", "eval_runs",
+                  "eval_ranks",
                   "eval_results"):  # every stage wrote something
         assert counts[table] > 0, table
     assert counts["frames"] == N_FRAMES
