@@ -21,10 +21,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pytest
+import torch
 from numpy.typing import NDArray
 
 from tasks.encoders import build_encoder, embed_images, embed_photos
-from tasks.encoders.versions import PRETRAINED, PRETRAINED_SIZE
+from tasks.encoders.task import embed_task
+from tasks.encoders.versions import PRETRAINED, PRETRAINED_SIZE, read_embeddings
 from tasks.frame_codec import decode_rgb
 from tasks.locate import calibrate_threshold, calibration_path, load_calibration, locate_photo
 from tasks.locate.calibration import calibration_fingerprint
@@ -38,7 +40,7 @@ from tasks.photos.loading import load_photo
 from tasks.photos.task import merge_photos
 from tasks.registry import ModelRecord, register_model
 from tasks.warehouse.stages import StageKey, StageOutcome, record_stage_run
-from tasks.warehouse.store import read_partition, write_partition
+from tasks.warehouse.store import read_partition, read_table, write_partition
 
 ENV = "home"
 MAP_VERSION = "map-test"
@@ -348,3 +350,58 @@ def test_model_choice_prefers_crossia_then_dann_then_simview(warehouse: Path) ->
     crossia = register("crossia", MAP_VERSION)
     assert resolve_model_version(warehouse, ENV, MAP_VERSION, None) == crossia
     assert resolve_model_version(warehouse, ENV, MAP_VERSION, simview) == simview
+
+
+def test_framing_is_judged_once_by_the_pretrained_encoder_for_every_model(
+    built: Built, tmp_path: Path
+) -> None:
+    """The embed stage's framing: a photo that is a crop's own image is a close-up, embedded
+    whole by any model (here a random ResNet-18 registered as trained); a photo with room
+    around its object keeps its centre squares; a second model's embed reuses the framing."""
+    warehouse = tmp_path / "warehouse"
+    shutil.copytree(built.plain, warehouse)
+    extra = tmp_path / "extra"
+    (extra / "query" / "square").mkdir(parents=True)
+    (extra / "query" / "square" / "close.jpg").write_bytes(built.crop_jpegs["c2-0"])
+    rng = np.random.default_rng(3)
+    coarse = rng.integers(0, 255, (12, 16, 3), dtype=np.uint8)
+    room = cv2.resize(coarse, (640, 480), interpolation=cv2.INTER_CUBIC)
+    room[160:320, 240:400] = draw("circle", rng)
+    write_image(extra / "query" / "circle" / "room.png", room)
+    added = photos_table(scan_photo_folder(extra), ENV, "", time.time_ns()).table
+    merge_photos(warehouse, ENV, added)
+    ids = dict(zip(added["object_name"].to_pylist(), added["photo_id"].to_pylist(), strict=True))
+
+    torch.manual_seed(0)
+    other = build_encoder("resnet18")
+    version = "crossia-random"
+    register_model(warehouse, ModelRecord(
+        env_id=ENV, model_version=version, method="crossia", shots=5,
+        backbone="resnet18", hyperparams={"input_size": 128}, seed=0,
+        input_fingerprints={"map_version": MAP_VERSION}, curve=[], wall_s=0.0),
+        other.state_dict())
+    for model in (PRETRAINED, version):
+        embed_task.fn(warehouse, ENV, model, "none", False, False)
+
+    values = {"env_id": ENV, "map_version": MAP_VERSION}
+    framing = read_partition(warehouse, "photo_framing", values)
+    judged = dict(zip(framing["photo_id"].to_pylist(), framing["close_up"].to_pylist(),
+                      strict=True))
+    assert (judged[ids["square"]], judged[ids["circle"]]) == (True, False)
+    runs = read_table(warehouse, "stage_runs", filters=[("stage", "=", "framing")])
+    assert sorted(runs["status"].to_pylist()) == ["cached", "done"]
+
+    vecs = {m: read_embeddings(warehouse, ENV, m, MAP_VERSION) for m in (PRETRAINED, version)}
+    for model, stored in vecs.items():  # the photo is the crop's image, stored re-encoded
+        assert float(stored[ids["square"]] @ stored["c2-0"]) > 0.99, model
+    ctx = LocateContext(warehouse, ENV, version, "none")
+    square = decode_rgb(ctx.data.photo_jpegs([ids["square"]])[0])
+    np.testing.assert_allclose(vecs[version][ids["square"]],
+                               embed_images(other, [square], size=ctx.size)[0], atol=1e-4)
+    # the room photo gets the trained model's centre squares, in the stage and in locate alike
+    stored_room = decode_rgb(ctx.data.photo_jpegs([ids["circle"]])[0])
+    centre = embed_photos(other, [stored_room], size=ctx.size)[0]
+    np.testing.assert_allclose(vecs[version][ids["circle"]], centre, atol=1e-4)
+    np.testing.assert_allclose(ctx.embed_photos([stored_room])[0], centre, atol=1e-4)
+    whole = embed_images(other, [stored_room], size=ctx.size)[0]
+    assert np.abs(whole - centre).max() > 1e-2  # the two views differ well beyond the tolerance
