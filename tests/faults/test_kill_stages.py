@@ -1,7 +1,7 @@
 """A run SIGKILLed inside any stage, then re-run, ends exactly as an uninterrupted run.
 
-Every stage of `run` and the train / framing / embed / evaluate stages of `nightly` are killed at two
-failpoints each: once its tables are computed but none is written, and once a partition file
+Every stage of `run` and the train / framing / embed / evaluate stages of `nightly` are killed
+at two failpoints each: once its tables are computed but none is written, and once a partition file
 is complete under its temporary name (for stages writing several tables, after the first is in
 place).  Each killed run starts from what the kills before it left, as a crashed nightly job
 would be restarted.  After every kill the readers (DuckDB views, read_table) see only finished
@@ -60,15 +60,16 @@ PIPELINE_KILLS = [
     ("write:crops:temp", "crops", ("ingest", "poses", "deblur", "segment", "map")),
 ]
 _PERCEPTION = ("ingest", "poses", "deblur", "segment", "map", "crops")
+_FRAMED = (*_PERCEPTION, "train", "framing")
 NIGHTLY_KILLS = [
     ("write:models:temp", "train", _PERCEPTION),  # weights saved, registry row not yet
     ("write:models:renamed", "train", _PERCEPTION),  # registered, the run not yet recorded
     ("stage:framing:computed", "framing", (*_PERCEPTION, "train")),
     ("write:photo_framing:temp", "framing", (*_PERCEPTION, "train")),
-    ("stage:embed:computed", "embed", (*_PERCEPTION, "train", "framing")),
-    ("write:embeddings:temp", "embed", (*_PERCEPTION, "train", "framing")),
-    ("stage:evaluate:computed", "evaluate", (*_PERCEPTION, "train", "framing")),
-    ("write:eval_results:temp", "evaluate", (*_PERCEPTION, "train", "framing")),  # runs and ranks written
+    ("stage:embed:computed", "embed", _FRAMED),
+    ("write:embeddings:temp", "embed", _FRAMED),
+    ("stage:evaluate:computed", "evaluate", _FRAMED),
+    ("write:eval_results:temp", "evaluate", _FRAMED),  # runs and ranks written
 ]
 LEARN_TABLES = {"train": ("models",), "link": ("photos", "photo_links")}
 
