@@ -69,17 +69,8 @@ def photo_framing(
         )
         return {"photo_framing": table}, {"photos": n, "close_ups": int(framed.close_up.sum())}
 
-    outcome = run_stage(
-        warehouse,
-        FRAMING,
-        StageKey(data.env_id),
-        inputs=inputs,
-        params=params,
-        seed=None,
-        compute=compute,
-        force=force,
-        partition=values,
-    )
+    outcome = run_stage(warehouse, FRAMING, StageKey(data.env_id), inputs=inputs, params=params,
+                        seed=None, compute=compute, force=force, partition=values)
     stored = read_partition(warehouse, "photo_framing", values)
     close = dict(zip(stored["photo_id"].to_pylist(), stored["close_up"].to_pylist(), strict=True))
     return Framing(close, outcome.fingerprint)
