@@ -41,9 +41,10 @@ def photo_framing(
 ) -> Framing:
     """The stored framing of `data`'s photos against its crops, computed first if missing."""
     values = {"env_id": data.env_id, "map_version": data.map_version}
+    fps = data.fingerprints()
     inputs = {
-        "crops": data.fingerprints()["crops"],
-        "photos": data.fingerprints()["photos"],
+        "crops": fps["crops"],
+        "photos": fps["photos"],
         "reference_weights": fingerprint_file(lite0_weights_path()),
     }
     params = {"size": PRETRAINED_SIZE, "scales": list(PHOTO_SCALES), "margin": CLOSE_UP_MARGIN}

@@ -18,9 +18,9 @@ from numpy.typing import NDArray
 from tasks.datasets import EnvData, load_env_data
 from tasks.encoders.base import Encoder
 from tasks.encoders.embed import embed_images, embed_photos
-from tasks.encoders.framing import frame_photos, reference_encoder
+from tasks.encoders.framing import frame_photos
 from tasks.encoders.preprocess import Image
-from tasks.encoders.versions import PRETRAINED, PRETRAINED_SIZE, encoder_for, read_embeddings
+from tasks.encoders.versions import PRETRAINED, encoder_for, read_embeddings
 from tasks.frame_codec import decode_rgb
 from tasks.models_query import newest_models
 from tasks.warehouse.location import WarehouseRoot
@@ -78,29 +78,19 @@ class LocateContext:
             return {}
 
     def embed_photos(self, photos: list[Image]) -> F32:
-        """The model's embeddings of photos, close-ups judged by the reference encoder."""
-        if self.model_version == PRETRAINED:
-            return frame_photos(photos, self.crop_vectors, self.encoder, size=self.size).vectors
-        framing = frame_photos(photos, self.reference_crop_vectors)
+        """The model's embeddings of photos, close-ups judged by the pretrained encoder."""
+        ref = self.reference
+        framing = frame_photos(photos, ref.crop_vectors, ref.encoder, size=ref.size)
+        if ref is self:
+            return framing.vectors
         return embed_photos(self.encoder, photos, size=self.size, close_up=framing.close_up)
 
     @cached_property
-    def reference_crop_vectors(self) -> F32:
-        """The pretrained encoder's crop vectors, which framing judges photos by: stored by
-        `bridgenav embed --model pretrained` (as `bridgenav evaluate` does), else computed."""
-        ids = self.data.crops["crop_id"].to_pylist()
-        try:
-            stored = read_embeddings(self.warehouse, self.env_id, PRETRAINED,
-                                     self.data.map_version)
-        except FileNotFoundError:
-            stored = {}
-        if ids and all(i in stored for i in ids):
-            return np.stack([stored[i] for i in ids]).astype(np.float32)
-        log.warning("pretrained embeddings of map %s are not all stored: computing them to "
-                    "judge photo framing; `bridgenav embed --model pretrained` stores them",
-                    self.data.map_version)
-        images = [decode_rgb(b) for b in self.data.crops["jpeg"].to_pylist()]
-        return embed_images(reference_encoder(), images, size=PRETRAINED_SIZE)
+    def reference(self) -> LocateContext:
+        """The pretrained encoder's context, whose crop vectors framing judges photos by."""
+        if self.model_version == PRETRAINED:
+            return self
+        return LocateContext(self.warehouse, self.env_id, PRETRAINED, self.data.deblur)
 
     def vectors(
         self, ids: list[str], jpegs: Callable[[], list[bytes]], photos: bool = False
