@@ -11,13 +11,19 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import pyarrow as pa
 import pytest
 from numpy.typing import NDArray
 
+from tasks.frame_codec import encode_depth_mm, poses_by_frame
 from tasks.mapping import InstanceMap, MapConfig, render_instance_mask
+from tasks.mapping.build import LogForMap
+from tasks.mapping.build import build_map as build_map_from_logs
 from tasks.mapping.evaluate import match_instances
-from tasks.mapping.voxel_keys import pack, unpack, voxel_indices
+from tasks.mapping.voxel_keys import lookup, pack, unpack, voxel_indices
 from tasks.o3d import o3d
+from tasks.segment.labels_io import labels_to_png
+from tasks.transforms import matrix_to_pose7
 
 W, H = 640, 480
 INTRINSICS = (525.0, 525.0, 319.5, 239.5)
@@ -432,3 +438,58 @@ def test_an_object_cut_at_the_same_height_in_every_frame_is_one_instance(
     assert result["recall"] == 1.0
     assert len(np.unique(ids)) == len(scene.object_points) + (0 if join else 1)
     assert result["precision"] == (1.0 if join else len(scene.object_points) / 7)
+
+
+def test_voxel_lookup_finds_each_key_or_minus_one() -> None:
+    rng = np.random.default_rng(3)
+    table = np.unique(rng.integers(-(1 << 40), 1 << 40, 5000))
+    position = {int(k): i for i, k in enumerate(table)}
+    for n in (10, 50_000):  # searched as given, and sorted first
+        queries = np.concatenate([rng.choice(table, n), rng.integers(-(1 << 40), 1 << 40, n)])
+        expected = np.array([position.get(int(k), -1) for k in queries])
+        np.testing.assert_array_equal(lookup(table, queries), expected)
+        ascending = np.sort(queries)
+        np.testing.assert_array_equal(
+            lookup(table, ascending, ascending=True), expected[np.argsort(queries, kind="stable")]
+        )
+    assert (lookup(table[:0], table) == -1).all()
+
+
+def test_building_from_tables_equals_integrating_frame_by_frame(frames: list[Frame]) -> None:
+    """build_map observes frames ahead in threads; the map must be the one integrate builds."""
+    rng = np.random.default_rng(5)
+    depth_mm = [np.round(depth * 1000).astype(np.uint16) for _, depth, _ in frames]
+    segments = [corrupt(labels, rng) for labels, _, _ in frames]
+    n = len(frames)
+    frames_table = pa.table({
+        "frame_idx": pa.array(range(n), pa.int32()),
+        "stamp_ns": pa.array([k * 100_000_000 for k in range(n)], pa.int64()),
+        "width": [W] * n, "height": [H] * n,
+        "fx": [INTRINSICS[0]] * n, "fy": [INTRINSICS[1]] * n,
+        "cx": [INTRINSICS[2]] * n, "cy": [INTRINSICS[3]] * n,
+        "rgb": [b""] * n,
+        "depth_mm": [encode_depth_mm(d) for d in depth_mm],
+    })
+    pose7 = np.array([matrix_to_pose7(pose) for _, _, pose in frames])
+    poses = pa.table(
+        {"frame_idx": pa.array(range(n), pa.int32())}
+        | {k: pose7[:, i] for i, k in enumerate(("x", "y", "z", "qx", "qy", "qz", "qw"))}
+    )
+    labels = pa.table({
+        "frame_idx": pa.array(range(n), pa.int32()),
+        "labels_png": [labels_to_png(s) for s in segments],
+    })
+    threaded = build_map_from_logs([LogForMap("log", frames_table, poses, labels)], MapConfig())
+
+    serial = InstanceMap(MapConfig())
+    pose_of = poses_by_frame(poses)
+    for k, (seg, mm) in enumerate(zip(segments, depth_mm, strict=True)):
+        serial.integrate(seg, mm.astype(np.float32) * np.float32(1e-3), INTRINSICS, pose_of[k])
+    serial.finalize()
+
+    ours, theirs = threaded.to_arrays(), serial.to_arrays()
+    assert ours.keys() == theirs.keys()
+    for name in ours:
+        np.testing.assert_array_equal(ours[name], theirs[name], err_msg=name)
+    assert threaded.instances() == serial.instances()
+    assert len(threaded.instances()) >= 4

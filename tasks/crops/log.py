@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -15,6 +14,7 @@ from tasks.crops.select import crop_score
 from tasks.frame_codec import Frame, iter_frames
 from tasks.mapping.instance_map import InstanceMap
 from tasks.mapping.render import renderer_for
+from tasks.ordered_map import ordered_map
 
 
 class CropConfig(BaseModel):
@@ -34,7 +34,11 @@ class CropConfig(BaseModel):
 
 @dataclass(frozen=True)
 class _Cut:
-    frame: Frame
+    """One crop; it keeps the frame's index and stamp, not its images (a log's worth of
+    decoded frames does not fit in memory)."""
+
+    frame_idx: int
+    stamp_ns: int
     box: CropBox
     blur: float
     jpeg: bytes
@@ -64,7 +68,7 @@ def _cut_frame(m: InstanceMap, frame: Frame, cfg: CropConfig) -> list[_Cut]:
     for box in boxes:
         blur = float(lap[box.y0 : box.y1, box.x0 : box.x1].var())
         jpeg = encode_jpeg(square_crop(frame.rgb, box), cfg.jpeg_quality)
-        out.append(_Cut(frame, box, blur, jpeg))
+        out.append(_Cut(frame.frame_idx, frame.stamp_ns, box, blur, jpeg))
     return out
 
 
@@ -83,12 +87,11 @@ def crops_for_log(
     renderer_for(m)  # build the ray-casting scene once, before the worker threads share it
     cuts: list[_Cut] = []
     stream = iter_frames(frames, poses, rgb_override=rgb_override)
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        results = pool.map(lambda f: _cut_frame(m, f, config), stream)
-        for found in tqdm(
-            results, total=frames.num_rows, disable=not progress, desc="crops", unit="frame"
-        ):
-            cuts.extend(found)
+    results = ordered_map(lambda f: _cut_frame(m, f, config), stream, threads=threads)
+    for found in tqdm(
+        results, total=frames.num_rows, disable=not progress, desc="crops", unit="frame"
+    ):
+        cuts.extend(found)
     if config.best_per_instance is not None:
         cuts = _best(cuts, config.best_per_instance)
     keys = frames.slice(0, 1).select(["robot_id", "env_id", "log_id"]).to_pylist()
@@ -101,9 +104,9 @@ def crops_for_log(
             "log_id": [key["log_id"]] * n,
             "map_version": [map_version] * n,
             "deblur": [deblur] * n,
-            "crop_id": [f"{key['log_id']}:{c.frame.frame_idx}:{c.box.instance_id}" for c in cuts],
-            "frame_idx": [c.frame.frame_idx for c in cuts],
-            "stamp_ns": [c.frame.stamp_ns for c in cuts],
+            "crop_id": [f"{key['log_id']}:{c.frame_idx}:{c.box.instance_id}" for c in cuts],
+            "frame_idx": [c.frame_idx for c in cuts],
+            "stamp_ns": [c.stamp_ns for c in cuts],
             "instance_id": [c.box.instance_id for c in cuts],
             "x0": [c.box.x0 for c in cuts],
             "y0": [c.box.y0 for c in cuts],
@@ -123,7 +126,7 @@ def _best(cuts: list[_Cut], n: int) -> list[_Cut]:
         by_instance.setdefault(c.box.instance_id, []).append(c)
     keep: list[_Cut] = []
     for group in by_instance.values():
-        group.sort(key=lambda c: (-crop_score(c.box.visible_px, c.blur), c.frame.frame_idx))
+        group.sort(key=lambda c: (-crop_score(c.box.visible_px, c.blur), c.frame_idx))
         keep.extend(group[:n])
-    keep.sort(key=lambda c: (c.frame.frame_idx, c.box.instance_id))
+    keep.sort(key=lambda c: (c.frame_idx, c.box.instance_id))
     return keep

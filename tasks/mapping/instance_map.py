@@ -10,13 +10,13 @@ mean of the segment points in it, so masks can be rendered tighter than whole vo
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from tasks.mapping.association import best_partner, greedy_one_to_one, segment_overlaps
 from tasks.mapping.config import MapConfig
+from tasks.mapping.observation import FrameObservation, observe_frame
 from tasks.mapping.occupancy import (
     FREE,
     OCCUPIED,
@@ -35,7 +35,6 @@ from tasks.mapping.voxel_keys import (
     unique_sorted,
     unpack,
     voxel_centres,
-    voxel_indices,
 )
 
 I32 = NDArray[np.int32]
@@ -44,24 +43,13 @@ F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
 Intrinsics = tuple[float, float, float, float]
 
-#: How far outside a segment (full-resolution pixels) its outline is sampled: past the mixed
-#: depth of the edge pixels themselves.
-OUTLINE_GAP_PX = 6
-
-
-_Image = TypeVar("_Image", I64, F64)
-
-
-def _outline_views(image: _Image, g: int) -> list[tuple[_Image, _Image, _Image]]:
-    """(pixel, the pixel g further out, the pixel g further in) as aligned views of an image,
-    for each of the four directions an outline can face."""
-    mid, ahead, behind = slice(g, -g), slice(2 * g, None), slice(None, -2 * g)
-    return [
-        (image[:, mid], image[:, ahead], image[:, behind]),
-        (image[:, mid], image[:, behind], image[:, ahead]),
-        (image[mid, :], image[ahead, :], image[behind, :]),
-        (image[mid, :], image[behind, :], image[ahead, :]),
-    ]
+def _insert_zero_rows(rows: F64, at: I64) -> F64:
+    """np.insert(rows, at, 0.0, axis=0) for an N x 3 array, done on a view holding one item per
+    row: numpy's own axis-0 insert is about 6x slower at a map's sizes."""
+    row = np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))
+    items = np.ascontiguousarray(rows).view(row).ravel()
+    grown = np.insert(items, at, np.zeros(1, dtype=row))
+    return grown.view(rows.dtype).reshape(-1, rows.shape[1])
 
 
 @dataclass(frozen=True)
@@ -90,7 +78,6 @@ class InstanceMap:
         self._merged_into: dict[int, int] = {}
         self._next_id = 1
         self._occupancy = OccupancyLayer(config.occupancy_voxel)
-        self._pixel_cache: tuple[tuple[int, int, Intrinsics], F64, F64] | None = None
         self.revision = 0
 
     # -- fusion ---------------------------------------------------------------------------------
@@ -103,53 +90,26 @@ class InstanceMap:
         camera_to_world: NDArray[np.floating],
     ) -> dict[int, int]:
         """Fuse one frame (labels: 0 none, 1..N segments); returns segment -> instance id."""
-        points, segs = self._frame_points(labels, depth_m, intrinsics, camera_to_world)
-        self.revision += 1
-        if len(points) == 0:
-            return {}
-        self._occupancy.add_points(points)
-        keys = pack(voxel_indices(points, self.config.voxel_size))
-        assignment = self._associate(keys, segs)
+        return self.fuse(observe_frame(self.config, labels, depth_m, intrinsics, camera_to_world))
 
-        lut = np.full(int(segs.max(initial=0)) + 1, -1, dtype=np.int32)
+    def fuse(self, frame: FrameObservation) -> dict[int, int]:
+        """Fuse a frame observed with this map's config (see integrate)."""
+        self.revision += 1
+        if len(frame.points) == 0:
+            return {}
+        self._occupancy.add_keys(frame.occupancy_keys)
+        assignment = self._associate(frame.keys, frame.segs)
+
+        lut = np.full(int(frame.segs.max(initial=0)) + 1, -1, dtype=np.int32)
         lut[0] = 0
         for seg, inst in assignment.items():
             lut[seg] = inst
-        self._vote(keys, points, lut[segs])
-        self._count_outline(labels, depth_m, assignment)
+        self._vote(frame.keys, frame.points, lut[frame.segs])
+        if frame.outline is not None:
+            for seg_id, inst in assignment.items():
+                self._outline[inst] += frame.outline[[2 * seg_id + 1, 2 * seg_id]]
         self._merge_co_occurring()
         return {seg: self._canonical(inst) for seg, inst in assignment.items()}
-
-    def _frame_points(
-        self,
-        labels: NDArray[np.integer],
-        depth_m: NDArray[np.floating],
-        intrinsics: Intrinsics,
-        camera_to_world: NDArray[np.floating],
-    ) -> tuple[F64, I32]:
-        s = self.config.pixel_stride
-        depth = np.asarray(depth_m[::s, ::s], dtype=np.float64)
-        segs = np.asarray(labels[::s, ::s], dtype=np.int32)
-        x_ratio, y_ratio = self._pixel_ratios(depth.shape, depth_m.shape, intrinsics)
-        valid = (depth > 0) & (depth < self.config.depth_max)
-        d = depth[valid]
-        cam = np.column_stack([x_ratio[valid] * d, y_ratio[valid] * d, d])
-        t = np.asarray(camera_to_world, dtype=np.float64)
-        return cam @ t[:3, :3].T + t[:3, 3], segs[valid]
-
-    def _pixel_ratios(
-        self, shape: tuple[int, ...], full_shape: tuple[int, ...], intrinsics: Intrinsics
-    ) -> tuple[F64, F64]:
-        key = (int(full_shape[0]), int(full_shape[1]), intrinsics)
-        if self._pixel_cache is None or self._pixel_cache[0] != key:
-            fx, fy, cx, cy = intrinsics
-            s = self.config.pixel_stride
-            u = np.arange(shape[1]) * s
-            v = np.arange(shape[0]) * s
-            xr = np.broadcast_to((u - cx) / fx, shape)
-            yr = np.broadcast_to(((v - cy) / fy)[:, None], shape)
-            self._pixel_cache = (key, xr, yr)
-        return self._pixel_cache[1], self._pixel_cache[2]
 
     def _associate(self, keys: I64, segs: I32) -> dict[int, int]:
         cfg = self.config
@@ -186,42 +146,6 @@ class InstanceMap:
             self._observations[inst] += 1
         return assignment
 
-    def _count_outline(
-        self, labels: NDArray[np.integer], depth_m: NDArray[np.floating], assignment: dict[int, int]
-    ) -> None:
-        """Sample each segment's outline: just outside it, is the measured depth further than the
-        segment's own surface carried on across the outline (it stands out in front of what is
-        behind it), or about there (a surface the segmentation cut)? The surface is carried on
-        in inverse depth, which is linear across the image for a plane, so a table seen at a
-        grazing angle is flush however fast its depth grows. Samples where something nearer
-        covers the outline count as neither. Counted for the segment's instance."""
-        if not assignment:
-            return
-        cfg = self.config
-        s = cfg.pixel_stride
-        segs = np.asarray(labels[::s, ::s], dtype=np.int64)
-        depth = np.asarray(depth_m[::s, ::s], dtype=np.float64)
-        g = max(1, round(OUTLINE_GAP_PX / s))
-        if min(segs.shape) <= 2 * g:
-            return
-        codes = []
-        for (seg, seg_out, seg_in), (d, d_out, d_in) in zip(
-            _outline_views(segs, g), _outline_views(depth, g), strict=True
-        ):
-            edge = (seg > 0) & (seg_out != seg) & (seg_in == seg)
-            edge &= (d > 0) & (d_out > 0) & (d_in > 0)
-            carried = 2.0 / d[edge] - 1.0 / d_in[edge]
-            expected = np.where(carried > 0, 1.0 / np.maximum(carried, 1e-9), np.inf)
-            diff = d_out[edge] - expected
-            step, flush = diff > cfg.outline_step_m, np.abs(diff) <= cfg.outline_step_m
-            counted = step | flush
-            codes.append(seg[edge][counted] * 2 + step[counted])
-        counts = np.bincount(np.concatenate(codes), minlength=2 * (int(segs.max()) + 1))
-        for seg_id, inst in assignment.items():
-            self._outline[inst] += np.array(
-                [counts[2 * seg_id + 1], counts[2 * seg_id]], dtype=np.int64
-            )
-
     def _new_instance(self) -> int:
         inst = self._next_id
         self._next_id += 1
@@ -243,19 +167,20 @@ class InstanceMap:
             self._co_occurrence[pair] = self._co_occurrence.get(pair, 0) + 1
 
     def _vote(self, keys: I64, points: F64, point_instances: I32) -> None:
-        """One vote per voxel per frame: the label most of the frame's points in it carry."""
+        """One vote per voxel per frame: the label most of the frame's points in it carry.
+        ``keys`` are ascending (see FrameObservation), and so is every selection of them."""
         voting = point_instances >= 0
         keys, points, votes = keys[voting], points[voting], point_instances[voting]
         creating = unique_sorted(keys[votes > 0])[0]
-        new = creating[lookup(self._keys, creating) < 0]
+        new = creating[lookup(self._keys, creating, ascending=True) < 0]
         if len(new):
             at = np.searchsorted(self._keys, new)
             self._keys = np.insert(self._keys, at, new)
             self._labels = np.insert(self._labels, at, 0)
             self._conf = np.insert(self._conf, at, 0)
-            self._point_sums = np.insert(self._point_sums, at, 0.0, axis=0)
+            self._point_sums = _insert_zero_rows(self._point_sums, at)
             self._point_counts = np.insert(self._point_counts, at, 0)
-        pos = lookup(self._keys, keys)
+        pos = lookup(self._keys, keys, ascending=True)
         known = pos >= 0
         pos, points, votes = pos[known], points[known], votes[known]
         if len(pos) == 0:
@@ -276,10 +201,9 @@ class InstanceMap:
         self._conf[voxels] = np.where(replace, 1, conf)
 
     def _add_points(self, pos: I64, points: F64) -> None:
+        """Add points to the sums of the voxels at ``pos`` (ascending)."""
         if len(pos) == 0:
             return
-        order = np.argsort(pos)
-        pos, points = pos[order], points[order]
         starts = np.flatnonzero(np.concatenate([[True], pos[1:] != pos[:-1]]))
         self._point_sums[pos[starts]] += np.add.reduceat(points, starts, axis=0)
         self._point_counts[pos[starts]] += np.diff(starts, append=len(pos)).astype(np.int32)

@@ -31,8 +31,11 @@ class OccupancyLayer:
 
     def add_points(self, points_world: F64) -> None:
         """Count one hit per voxel per call."""
-        keys = unique_sorted(pack(voxel_indices(points_world, self.voxel_size)))[0]
-        pos = lookup(self._keys, keys)
+        self.add_keys(unique_sorted(pack(voxel_indices(points_world, self.voxel_size)))[0])
+
+    def add_keys(self, keys: I64) -> None:
+        """add_points with the points' distinct voxel keys, ascending."""
+        pos = lookup(self._keys, keys, ascending=True)
         self._hits[pos[pos >= 0]] += 1
         new = keys[pos < 0]
         if len(new):

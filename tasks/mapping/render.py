@@ -49,7 +49,8 @@ class InstanceRenderer:
         n_quads = len(verts) // 4
         first = np.arange(n_quads, dtype=np.int32)[:, None] * 4
         tris = (first + np.array([0, 1, 2, 0, 2, 3], dtype=np.int32)).reshape(-1, 3)
-        self._triangle_ids: I32 = np.concatenate(triangle_ids).astype(np.int32)
+        # Instance id per triangle, then 0 for a miss (a primitive id of INVALID_ID, clipped).
+        self._triangle_ids: I32 = np.append(np.concatenate(triangle_ids), 0).astype(np.int32)
         self._scene = o3d.t.geometry.RaycastingScene()
         if len(tris):
             self._scene.add_triangles(
@@ -117,12 +118,8 @@ class InstanceRenderer:
 
     def _cast(self, rays: F32) -> tuple[F32, I32]:
         hit = self._scene.cast_rays(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays)))
-        t_hit = hit["t_hit"].numpy()
-        found = np.isfinite(t_hit)
-        ids = np.where(
-            found, self._triangle_ids[np.where(found, hit["primitive_ids"].numpy(), 0)], 0
-        )
-        return t_hit, ids.astype(np.int32)
+        primitive = np.minimum(hit["primitive_ids"].numpy(), len(self._triangle_ids) - 1)
+        return hit["t_hit"].numpy(), self._triangle_ids[primitive]
 
 
 _RENDERERS: weakref.WeakKeyDictionary[InstanceMap, tuple[int, InstanceRenderer]] = (

@@ -54,12 +54,29 @@ def unique_sorted(keys: I64) -> tuple[I64, I64]:
     return s[starts], np.diff(starts, append=len(s))
 
 
-def lookup(sorted_keys: I64, keys: I64) -> I64:
-    """Position of each key in sorted_keys, or -1 where absent."""
+#: Below this many keys a lookup searches them as given (sorting them first does not pay).
+_SORT_QUERIES_FROM = 1024
+
+
+def lookup(sorted_keys: I64, keys: I64, ascending: bool = False) -> I64:
+    """Position of each key in sorted_keys, or -1 where absent; ``ascending``: the keys are
+    known to be in ascending order (repeats allowed)."""
     if len(sorted_keys) == 0:
         return np.full(len(keys), -1, dtype=np.int64)
-    pos = np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)
+    found = np.searchsorted(sorted_keys, keys) if ascending else _searchsorted(sorted_keys, keys)
+    pos = np.minimum(found, len(sorted_keys) - 1)
     return np.where(sorted_keys[pos] == keys, pos, -1).astype(np.int64)
+
+
+def _searchsorted(sorted_keys: I64, keys: I64) -> NDArray[np.intp]:
+    """np.searchsorted, with many keys searched in ascending order: numpy finds ascending keys
+    2-3x faster than a frame's tens of thousands of unordered ones, the sort included."""
+    if len(keys) < _SORT_QUERIES_FROM:
+        return np.searchsorted(sorted_keys, keys)
+    order = np.argsort(keys)
+    out = np.empty(len(keys), dtype=np.intp)
+    out[order] = np.searchsorted(sorted_keys, keys[order])
+    return out
 
 
 def label_boxes(keys: I64, labels: NDArray[np.integer]) -> tuple[I64, I64, I64, I64]:

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import pyarrow as pa
 from tqdm import tqdm
 
 from tasks.frame_codec import Frame, iter_frames
+from tasks.ordered_map import ordered_map
 from tasks.segment.config import SegmentConfig
 from tasks.segment.labels_io import labels_to_png
 from tasks.segment.segmenter import Segmenter
@@ -44,16 +43,15 @@ def segment_log(
     # The geometric method works at 1/downscale: decoding the colour image there is cheaper.
     reduce = cfg.downscale if cfg.method == "geometric" and cfg.downscale in (2, 4, 8) else 1
     stream = iter_frames(frames, poses, rgb_override=rgb_override, rgb_reduce=reduce)
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        rows = list(
-            tqdm(
-                pool.map(run, stream),
-                total=frames.num_rows,
-                disable=not progress,
-                desc="segment",
-                unit="frame",
-            )
+    rows = list(
+        tqdm(
+            ordered_map(run, stream, threads=threads),
+            total=frames.num_rows,
+            disable=not progress,
+            desc="segment",
+            unit="frame",
         )
+    )
     keys = frames.slice(0, 1).select(["robot_id", "env_id", "log_id"]).to_pylist()
     n = len(rows)
     key = keys[0] if keys else {"robot_id": "", "env_id": "", "log_id": ""}

@@ -1,0 +1,134 @@
+"""What the instance map takes from one frame before fusing it: its segment points in the world,
+their voxel keys, and each segment's outline samples. None of it depends on the map, so a
+builder computes it for the next frames in worker threads while the map fuses this one."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tasks.mapping.config import MapConfig
+from tasks.mapping.voxel_keys import pack, unique_sorted, voxel_indices
+
+I32 = NDArray[np.int32]
+I64 = NDArray[np.int64]
+F64 = NDArray[np.float64]
+Intrinsics = tuple[float, float, float, float]
+
+#: How far outside a segment (full-resolution pixels) its outline is sampled: past the mixed
+#: depth of the edge pixels themselves.
+OUTLINE_GAP_PX = 6
+
+
+@dataclass(frozen=True)
+class FrameObservation:
+    """``points`` (world, metres) and ``segs`` (0 background, 1..N segments) of the fused depth
+    pixels, ordered by ``keys``, their instance-voxel keys (ascending; pixels of one voxel in
+    image order), ``occupancy_keys`` the distinct occupancy
+    voxels they hit (ascending), ``outline`` per segment id s the outline samples that were
+    depth steps at [2s + 1] and flush at [2s] (None: the image is too small to sample)."""
+
+    points: F64
+    segs: I32
+    keys: I64
+    occupancy_keys: I64
+    outline: I64 | None
+
+
+def observe_frame(
+    config: MapConfig,
+    labels: NDArray[np.integer],
+    depth_m: NDArray[np.floating],
+    intrinsics: Intrinsics,
+    camera_to_world: NDArray[np.floating],
+) -> FrameObservation:
+    points, segs = _frame_points(config, labels, depth_m, intrinsics, camera_to_world)
+    keys = pack(voxel_indices(points, config.voxel_size))
+    order = np.argsort(keys, kind="stable")
+    return FrameObservation(
+        points=points[order],
+        segs=segs[order],
+        keys=keys[order],
+        occupancy_keys=unique_sorted(pack(voxel_indices(points, config.occupancy_voxel)))[0],
+        outline=_outline_counts(config, labels, depth_m) if len(points) else None,
+    )
+
+
+def _frame_points(
+    config: MapConfig,
+    labels: NDArray[np.integer],
+    depth_m: NDArray[np.floating],
+    intrinsics: Intrinsics,
+    camera_to_world: NDArray[np.floating],
+) -> tuple[F64, I32]:
+    s = config.pixel_stride
+    depth = np.asarray(depth_m[::s, ::s], dtype=np.float64)
+    segs = np.asarray(labels[::s, ::s], dtype=np.int32)
+    x_ratio, y_ratio = _pixel_ratios(depth.shape, intrinsics, s)
+    valid = (depth > 0) & (depth < config.depth_max)
+    d = depth[valid]
+    cam = np.column_stack([x_ratio[valid] * d, y_ratio[valid] * d, d])
+    t = np.asarray(camera_to_world, dtype=np.float64)
+    return cam @ t[:3, :3].T + t[:3, 3], segs[valid]
+
+
+@lru_cache(maxsize=8)
+def _pixel_ratios(
+    shape: tuple[int, ...], intrinsics: Intrinsics, stride: int
+) -> tuple[F64, F64]:
+    """(u - cx) / fx and (v - cy) / fy of every stride-th pixel (read-only, shared)."""
+    fx, fy, cx, cy = intrinsics
+    u = np.arange(shape[1]) * stride
+    v = np.arange(shape[0]) * stride
+    xr = np.broadcast_to((u - cx) / fx, shape)
+    yr = np.broadcast_to(((v - cy) / fy)[:, None], shape)
+    return xr, yr
+
+
+_Image = TypeVar("_Image", I64, F64)
+
+
+def _outline_views(image: _Image, g: int) -> list[tuple[_Image, _Image, _Image]]:
+    """(pixel, the pixel g further out, the pixel g further in) as aligned views of an image,
+    for each of the four directions an outline can face."""
+    mid, ahead, behind = slice(g, -g), slice(2 * g, None), slice(None, -2 * g)
+    return [
+        (image[:, mid], image[:, ahead], image[:, behind]),
+        (image[:, mid], image[:, behind], image[:, ahead]),
+        (image[mid, :], image[ahead, :], image[behind, :]),
+        (image[mid, :], image[behind, :], image[ahead, :]),
+    ]
+
+
+def _outline_counts(
+    config: MapConfig, labels: NDArray[np.integer], depth_m: NDArray[np.floating]
+) -> I64 | None:
+    """Sample each segment's outline: just outside it, is the measured depth further than the
+    segment's own surface carried on across the outline (it stands out in front of what is
+    behind it), or about there (a surface the segmentation cut)? The surface is carried on
+    in inverse depth, which is linear across the image for a plane, so a table seen at a
+    grazing angle is flush however fast its depth grows. Samples where something nearer
+    covers the outline count as neither."""
+    s = config.pixel_stride
+    segs = np.asarray(labels[::s, ::s], dtype=np.int64)
+    depth = np.asarray(depth_m[::s, ::s], dtype=np.float64)
+    g = max(1, round(OUTLINE_GAP_PX / s))
+    if min(segs.shape) <= 2 * g:
+        return None
+    codes = []
+    for (seg, seg_out, seg_in), (d, d_out, d_in) in zip(
+        _outline_views(segs, g), _outline_views(depth, g), strict=True
+    ):
+        edge = (seg > 0) & (seg_out != seg) & (seg_in == seg)
+        edge &= (d > 0) & (d_out > 0) & (d_in > 0)
+        carried = 2.0 / d[edge] - 1.0 / d_in[edge]
+        expected = np.where(carried > 0, 1.0 / np.maximum(carried, 1e-9), np.inf)
+        diff = d_out[edge] - expected
+        step, flush = diff > config.outline_step_m, np.abs(diff) <= config.outline_step_m
+        counted = step | flush
+        codes.append(seg[edge][counted] * 2 + step[counted])
+    return np.bincount(np.concatenate(codes), minlength=2 * (int(segs.max()) + 1))
