@@ -38,7 +38,14 @@ class DannConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     gamma: float = 10.0
-    loss_weight: float = 1.0
+    loss_weight: float = Field(
+        default=0.1,
+        ge=0,
+        description="Weight of the domain loss in the total. 0.1 against 1.0, 5-shot "
+        "CrossIA+DANN on the demo worlds: SR 0.944 vs 0.863 on seed 1 (the choice world), "
+        "0.783 vs 0.545 on seed 0 (classical deblur); at 1.0 the domain term held SR below "
+        "plain CrossIA's.",
+    )
 
 
 class TrainConfig(BaseModel):
