@@ -15,6 +15,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -24,7 +25,10 @@ import pytest
 import torch
 from numpy.typing import NDArray
 
-from tasks.encoders import build_encoder, embed_images, embed_photos
+from tasks.datasets import load_env_data
+from tasks.encoders import build_encoder, embed_images, embed_photos, framing_stage
+from tasks.encoders import task as encoders_task
+from tasks.encoders.framing import reference_encoder
 from tasks.encoders.task import embed_task
 from tasks.encoders.versions import PRETRAINED, PRETRAINED_SIZE, read_embeddings
 from tasks.frame_codec import decode_rgb
@@ -353,11 +357,12 @@ def test_model_choice_prefers_crossia_then_dann_then_simview(warehouse: Path) ->
 
 
 def test_framing_is_judged_once_by_the_pretrained_encoder_for_every_model(
-    built: Built, tmp_path: Path
+    built: Built, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The embed stage's framing: a photo that is a crop's own image is a close-up, embedded
     whole by any model (here a random ResNet-18 registered as trained); a photo with room
-    around its object keeps its centre squares; a second model's embed reuses the framing."""
+    around its object keeps its centre squares; a second model's embed reuses the framing.
+    The pretrained model's embed, which computes the framing, embeds the crops once."""
     warehouse = tmp_path / "warehouse"
     shutil.copytree(built.plain, warehouse)
     extra = tmp_path / "extra"
@@ -380,8 +385,24 @@ def test_framing_is_judged_once_by_the_pretrained_encoder_for_every_model(
         backbone="resnet18", hyperparams={"input_size": 128}, seed=0,
         input_fingerprints={"map_version": MAP_VERSION}, curve=[], wall_s=0.0),
         other.state_dict())
-    for model in (PRETRAINED, version):
-        embed_task.fn(warehouse, ENV, model, "none", False, False)
+    crop_passes: list[int] = []
+
+    def counted(module: Any) -> None:
+        real = module.embed_images
+
+        def embed(encoder: Any, images: list[np.ndarray], **kw: Any) -> np.ndarray:
+            if len(images) == len(built.crop_jpegs):
+                crop_passes.append(len(images))
+            return np.asarray(real(encoder, images, **kw))
+
+        monkeypatch.setattr(module, "embed_images", embed)
+
+    counted(framing_stage)
+    counted(encoders_task)
+    embed_task.fn(warehouse, ENV, PRETRAINED, "none", False, False)
+    assert len(crop_passes) == 1
+    embed_task.fn(warehouse, ENV, version, "none", False, False)
+    assert len(crop_passes) == 2  # the trained model's own; the framing is stored
 
     values = {"env_id": ENV, "map_version": MAP_VERSION}
     framing = read_partition(warehouse, "photo_framing", values)
@@ -392,6 +413,10 @@ def test_framing_is_judged_once_by_the_pretrained_encoder_for_every_model(
     assert sorted(runs["status"].to_pylist()) == ["cached", "done"]
 
     vecs = {m: read_embeddings(warehouse, ENV, m, MAP_VERSION) for m in (PRETRAINED, version)}
+    data = load_env_data(warehouse, ENV, "none")
+    reference = embed_images(reference_encoder(), data.crop_images(), size=PRETRAINED_SIZE)
+    stored_crops = np.stack([vecs[PRETRAINED][c] for c in data.crops["crop_id"].to_pylist()])
+    np.testing.assert_allclose(stored_crops, reference, atol=1e-5)
     for model, stored in vecs.items():  # the photo is the crop's image, stored re-encoded
         assert float(stored[ids["square"]] @ stored["c2-0"]) > 0.99, model
     ctx = LocateContext(warehouse, ENV, version, "none")

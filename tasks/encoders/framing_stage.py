@@ -28,6 +28,9 @@ from tasks.warehouse.store import read_partition
 class Framing:
     close_up: dict[str, bool]  # photo_id -> embedded whole
     fingerprint: str
+    #: The reference encoder's crop vectors (crops in table order) when this call computed the
+    #: framing: the pretrained model's own crop embeddings, which its embed stage reuses.
+    reference_crops: np.ndarray | None = None
 
     def mask(self, photo_ids: list[str]) -> np.ndarray:
         missing = [p for p in photo_ids if p not in self.close_up]
@@ -49,11 +52,14 @@ def photo_framing(
     }
     params = {"size": PRETRAINED_SIZE, "scales": list(PHOTO_SCALES), "margin": CLOSE_UP_MARGIN}
 
+    computed: list[np.ndarray] = []
+
     def compute(fp: str) -> tuple[dict[str, pa.Table], dict[str, int]]:
         ids = data.photos["photo_id"].to_pylist()
         photos = [decode_rgb(b) for b in data.photo_jpegs(ids)]
         encoder = reference_encoder()
         crops = embed_images(encoder, data.crop_images(), size=PRETRAINED_SIZE, progress=progress)
+        computed.append(crops)
         framed = frame_photos(photos, crops, encoder, progress=progress)
         n = len(ids)
         table = pa.table(
@@ -74,4 +80,4 @@ def photo_framing(
                         seed=None, compute=compute, force=force, partition=values)
     stored = read_partition(warehouse, "photo_framing", values)
     close = dict(zip(stored["photo_id"].to_pylist(), stored["close_up"].to_pylist(), strict=True))
-    return Framing(close, outcome.fingerprint)
+    return Framing(close, outcome.fingerprint, computed[0] if computed else None)

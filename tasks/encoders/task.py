@@ -12,7 +12,7 @@ from prefect.cache_policies import NO_CACHE
 from tasks.datasets import load_env_data
 from tasks.encoders.embed import embed_images, embed_photos
 from tasks.encoders.framing_stage import photo_framing
-from tasks.encoders.versions import encoder_for
+from tasks.encoders.versions import PRETRAINED, encoder_for
 from tasks.frame_codec import decode_rgb
 from tasks.stage_specs import EMBED
 from tasks.warehouse.location import WarehouseRoot
@@ -35,10 +35,13 @@ def embed_task(
     photo_ids = data.photos["photo_id"].to_pylist()
 
     def compute(fp: str) -> tuple[dict[str, pa.Table], dict[str, Any]]:
-        crops = [decode_rgb(b) for b in data.crops["jpeg"].to_pylist()]
         photos = [decode_rgb(b) for b in data.photo_jpegs(photo_ids)]
         model = encoder.load()
-        crop_vecs = embed_images(model, crops, size=encoder.size, progress=progress)
+        if model_version == PRETRAINED and framing.reference_crops is not None:
+            crop_vecs = framing.reference_crops  # the framing just embedded them so
+        else:
+            crop_vecs = embed_images(model, data.crop_images(), size=encoder.size,
+                                     progress=progress)
         photo_vecs = embed_photos(model, photos, size=encoder.size,
                                   close_up=framing.mask(photo_ids), progress=progress)
         vecs = np.concatenate([crop_vecs, photo_vecs])
@@ -51,7 +54,7 @@ def embed_task(
                 "env_id": [env_id] * n,
                 "model_version": [model_version] * n,
                 "map_version": [data.map_version] * n,
-                "item_kind": ["crop"] * len(crops) + ["photo"] * len(photos),
+                "item_kind": ["crop"] * len(crop_vecs) + ["photo"] * len(photos),
                 "item_id": ids,
                 "vector": pa.ListArray.from_arrays(
                     pa.array(np.arange(0, n + 1) * vecs.shape[1], pa.int32()), flat
@@ -60,7 +63,7 @@ def embed_task(
             }
         )
         return {"embeddings": table}, {
-            "crops": len(crops),
+            "crops": len(crop_vecs),
             "photos": len(photos),
             "dim": int(vecs.shape[1]),
         }
