@@ -46,7 +46,15 @@ def observe_frame(
     intrinsics: Intrinsics,
     camera_to_world: NDArray[np.floating],
 ) -> FrameObservation:
-    points, segs = _frame_points(config, labels, depth_m, intrinsics, camera_to_world)
+    s = config.pixel_stride
+    depth = np.asarray(depth_m[::s, ::s], dtype=np.float64)
+    x_ratio, y_ratio = _pixel_ratios(depth.shape, intrinsics, s)
+    valid = (depth > 0) & (depth < config.depth_max)
+    d = depth[valid]
+    cam = np.column_stack([x_ratio[valid] * d, y_ratio[valid] * d, d])
+    t = np.asarray(camera_to_world, dtype=np.float64)
+    points = cam @ t[:3, :3].T + t[:3, 3]
+    segs = np.asarray(labels[::s, ::s], dtype=np.int32)[valid]
     keys = pack(voxel_indices(points, config.voxel_size))
     order = np.argsort(keys, kind="stable")
     return FrameObservation(
@@ -56,24 +64,6 @@ def observe_frame(
         occupancy_keys=unique_sorted(pack(voxel_indices(points, config.occupancy_voxel)))[0],
         outline=_outline_counts(config, labels, depth_m) if len(points) else None,
     )
-
-
-def _frame_points(
-    config: MapConfig,
-    labels: NDArray[np.integer],
-    depth_m: NDArray[np.floating],
-    intrinsics: Intrinsics,
-    camera_to_world: NDArray[np.floating],
-) -> tuple[F64, I32]:
-    s = config.pixel_stride
-    depth = np.asarray(depth_m[::s, ::s], dtype=np.float64)
-    segs = np.asarray(labels[::s, ::s], dtype=np.int32)
-    x_ratio, y_ratio = _pixel_ratios(depth.shape, intrinsics, s)
-    valid = (depth > 0) & (depth < config.depth_max)
-    d = depth[valid]
-    cam = np.column_stack([x_ratio[valid] * d, y_ratio[valid] * d, d])
-    t = np.asarray(camera_to_world, dtype=np.float64)
-    return cam @ t[:3, :3].T + t[:3, 3], segs[valid]
 
 
 @lru_cache(maxsize=8)
