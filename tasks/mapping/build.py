@@ -54,4 +54,3 @@ def _observe(config: MapConfig, frame: Frame) -> FrameObservation | None:
     return observe_frame(
         config, frame.labels, frame.depth_m, frame.intrinsics, frame.camera_to_world
     )
-
