@@ -28,9 +28,9 @@ OUTLINE_GAP_PX = 6
 class FrameObservation:
     """``points`` (world, metres) and ``segs`` (0 background, 1..N segments) of the fused depth
     pixels, ordered by ``keys``, their instance-voxel keys (ascending; pixels of one voxel in
-    image order), ``occupancy_keys`` the distinct occupancy
-    voxels they hit (ascending), ``outline`` per segment id s the outline samples that were
-    depth steps at [2s + 1] and flush at [2s] (None: the image is too small to sample)."""
+    image order); ``occupancy_keys`` the distinct occupancy voxels they hit (ascending);
+    ``outline`` per segment id s the outline samples that were depth steps at [2s + 1] and
+    flush at [2s] (None: the image is too small to sample)."""
 
     points: F64
     segs: I32
