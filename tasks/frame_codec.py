@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -12,6 +11,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from tasks.ordered_map import ordered_map
 from tasks.transforms import pose7_to_matrix
 
 U8 = NDArray[np.uint8]
@@ -154,11 +154,4 @@ def iter_frames(
             labels=lab,
         )
 
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        window = [pool.submit(load, i) for i in range(min(prefetch, n))]
-        for i in range(n):
-            frame = window.pop(0).result()
-            nxt = i + len(window) + 1
-            if nxt < n:
-                window.append(pool.submit(load, nxt))
-            yield frame
+    yield from ordered_map(load, range(n), threads=threads, ahead=max(prefetch - threads, 0))
