@@ -12,6 +12,7 @@ import pytest
 import schemas
 from tasks.poses import PoseConfig, PoseError, estimate_poses, evaluate_ate, trajectory_matrices
 from tasks.poses.bench import empty_scans, sevenscenes_frames
+from tasks.poses.estimate import POSE_COLUMNS
 from tasks.transforms import matrix_to_pose7
 from tests.conftest import require_data
 
@@ -53,12 +54,22 @@ def test_kiss_icp_depth_tracks_sevenscenes(kitchen: tuple[pa.Table, np.ndarray])
 
 
 def test_estimators_are_deterministic(kitchen: tuple[pa.Table, np.ndarray]) -> None:
+    """KISS-ICP repeats bit for bit. Open3D's RGB-D odometry on one thread did here too, but once,
+    on another machine, its float32 reductions came out a few ULPs apart and the last of 20 poses
+    moved by 5 um; so its poses are held to 0.1 mm. On two threads they differ by 0.4-2.5 mm."""
     frames = kitchen[0].slice(0, 20)
     for method in ("rgbd_odometry", "kiss_icp_depth"):
         config = PoseConfig(method=method)  # type: ignore[arg-type]
         first, _ = estimate_poses(frames, empty_scans(), config, "fp")
         second, _ = estimate_poses(frames, empty_scans(), config, "fp")
-        assert first.equals(second), method
+        if method == "kiss_icp_depth":
+            assert first.equals(second), method
+            continue
+        pose = list(POSE_COLUMNS)
+        assert first.drop_columns(pose).equals(second.drop_columns(pose)), method
+        np.testing.assert_allclose(
+            trajectory_matrices(first), trajectory_matrices(second), rtol=0, atol=1e-4
+        )
 
 
 def test_odometry_is_copied_when_every_frame_has_it(kitchen: tuple[pa.Table, np.ndarray]) -> None:

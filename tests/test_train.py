@@ -324,8 +324,9 @@ def test_crossia_bridges_a_toy_domain_gap(tmp_path: Path, feature_cache: str) ->
     cfg = TrainConfig(
         method="crossia",
         input_size=64,
-        # the cache's 4 fixed augmentations per image learn a little slower on this tiny set
-        epochs=3 if feature_cache == "off" else 5,
+        # on an AVX-512 CPU 3 epochs took the uncached run's MRR only from 0.66 to 0.67-0.70;
+        # 5 take it to 0.84
+        epochs=5,
         batch_size=16,
         seed=0,
         feature_cache=feature_cache,  # type: ignore[arg-type]
