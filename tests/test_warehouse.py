@@ -97,6 +97,18 @@ def test_write_replace_and_read_back(tmp_path: Path) -> None:
     assert meta[b"bridgenav.schema_version"] == b"1"
 
 
+def test_a_partition_reads_back_only_the_columns_asked_for(tmp_path: Path) -> None:
+    write_partition(tmp_path, "poses", _poses("a", 4, x=2.0), "f" * 64)
+    values = {"env_id": "home", "log_id": "a"}
+    back = read_partition(tmp_path, "poses", values, ["x", "frame_idx"])
+    assert back.column_names == ["x", "frame_idx"] and back.column("x").to_pylist() == [2.0] * 4
+    assert back.schema.field("frame_idx").type == TABLES["poses"].arrow_schema.field(
+        "frame_idx"
+    ).type
+    empty = read_partition(tmp_path, "poses", {"env_id": "home", "log_id": "b"}, ["x"])
+    assert empty.num_rows == 0 and empty.column_names == ["x"]
+
+
 def test_partition_keys_cannot_escape_the_warehouse(tmp_path: Path) -> None:
     d = partition_dir(tmp_path, "poses", {"env_id": "../../etc", "log_id": ".."})
     assert d.resolve().is_relative_to(tmp_path.resolve())

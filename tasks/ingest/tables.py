@@ -45,8 +45,22 @@ def _keys(meta: LogMeta, n: int, fingerprint: str) -> dict[str, list[Any]]:
             "log_id": [meta.log_id] * n, "fingerprint": [fingerprint] * n}
 
 
-def frames_table(rows: list[FrameRow], meta: LogMeta, fingerprint: str) -> pa.Table:
+def frames_table(
+    rows: list[FrameRow], meta: LogMeta, fingerprint: str, batch_rows: int = 128
+) -> pa.Table:
+    """The validated frames table, built ``batch_rows`` rows at a time: converting one list of
+    every frame's image bytes made Arrow's builders hold about twice the images' size."""
     schema = get_spec("frames").arrow_schema
+    batches = [
+        _frames_batch(rows[i : i + batch_rows], meta, fingerprint, schema)
+        for i in range(0, len(rows), batch_rows)
+    ]
+    return validate("frames", pa.Table.from_batches(batches, schema=schema))
+
+
+def _frames_batch(
+    rows: list[FrameRow], meta: LogMeta, fingerprint: str, schema: pa.Schema
+) -> pa.RecordBatch:
     cols: dict[str, list[Any]] = {
         "frame_idx": [r.frame_idx for r in rows],
         "stamp_ns": [r.stamp_ns for r in rows],
@@ -64,8 +78,9 @@ def frames_table(rows: list[FrameRow], meta: LogMeta, fingerprint: str) -> pa.Ta
         "blur_score": [r.rgb.blur_score for r in rows],
         **_keys(meta, len(rows), fingerprint),
     }
-    table = pa.table({f.name: pa.array(cols[f.name], type=f.type) for f in schema})
-    return validate("frames", table)
+    return pa.RecordBatch.from_arrays(
+        [pa.array(cols[f.name], type=f.type) for f in schema], schema=schema
+    )
 
 
 def scans_table(rows: list[ScanRow], meta: LogMeta, fingerprint: str) -> pa.Table:

@@ -50,6 +50,17 @@ def resolve_method(frames: pa.Table, scans: pa.Table, config: PoseConfig) -> Pos
     return "rgbd_odometry"
 
 
+#: The frames' image columns, which only the estimators that track from images read.
+IMAGE_COLUMNS = ("rgb", "depth_mm")
+IMAGE_METHODS = frozenset({"rgbd_odometry", "kiss_icp_depth"})
+
+
+def frame_metadata_columns() -> list[str]:
+    """Every frames column but the images: all that a log tracked by its LiDAR or its own
+    odometry needs, so the stage does not hold every image the log recorded."""
+    return [n for n in schemas.get_spec("frames").arrow_schema.names if n not in IMAGE_COLUMNS]
+
+
 def anchor_to_odometry(frames: pa.Table, first_t_cam: F64) -> F64:
     """Place an estimated trajectory in the odom frame through the first frame that has an
     odom_pose; without one, the first camera pose is the world origin."""

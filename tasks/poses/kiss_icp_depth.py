@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from tasks.poses.config import PoseConfig
-from tasks.poses.frames_io import back_project, camera_intrinsics, decode_depth
+from tasks.poses.frames_io import back_project, camera_intrinsics, column_values, decode_depth
 from tasks.poses.kiss import make_kiss_icp, register_checked
 
 F64 = NDArray[np.float64]
@@ -28,8 +28,8 @@ def track_depth_kiss(frames: pa.Table, config: PoseConfig, progress: bool) -> tu
     n = frames.num_rows
     poses = np.tile(np.eye(4), (n, 1, 1))
     failed = 0
-    column = frames.column("depth_mm").to_pylist()
-    for i, data in enumerate(tqdm(column, desc="kiss-icp depth", disable=not progress)):
+    rows = column_values(frames, "depth_mm")
+    for i, (data,) in enumerate(tqdm(rows, total=n, desc="kiss-icp depth", disable=not progress)):
         depth = decode_depth(data, cam)
         points = back_project(depth, cam, config.depth_stride) if depth is not None else None
         if points is None or len(points) < MIN_POINTS:

@@ -16,6 +16,7 @@ from tasks.poses.config import PoseConfig
 from tasks.poses.frames_io import (
     Pinhole,
     camera_intrinsics,
+    column_values,
     decode_depth,
     resize_rgbd,
 )
@@ -35,9 +36,7 @@ def _rgbd_images(frames: pa.Table, full: Pinhole, cam: Pinhole) -> Iterator[RGBD
     """Open3D RGBD images at the tracking resolution ``cam`` (frames are stored at ``full``);
     None for frames without usable images."""
     size = (cam.width, cam.height)
-    for rgb_bytes, depth_bytes in zip(
-        frames.column("rgb").to_pylist(), frames.column("depth_mm").to_pylist(), strict=True
-    ):
+    for rgb_bytes, depth_bytes in column_values(frames, "rgb", "depth_mm"):
         depth = decode_depth(depth_bytes, full)
         try:
             rgb = decode_rgb(rgb_bytes)

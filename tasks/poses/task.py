@@ -10,6 +10,7 @@ from prefect.cache_policies import NO_CACHE
 
 from tasks.logs.manifest import LogEntry
 from tasks.poses import PoseConfig, estimate_poses
+from tasks.poses.estimate import IMAGE_METHODS, frame_metadata_columns, resolve_method
 from tasks.stage_specs import POSES
 from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import StageKey, run_stage
@@ -31,8 +32,10 @@ def poses_task(
     values = {"env_id": entry.env_id, "log_id": entry.log_id}
 
     def compute(fp: str) -> tuple[dict[str, Any], dict[str, Any]]:
-        frames = read_partition(warehouse, "frames", values)
         scans = read_partition(warehouse, "scans", values)
+        frames = read_partition(warehouse, "frames", values, frame_metadata_columns())
+        if resolve_method(frames, scans, config) in IMAGE_METHODS:
+            frames = read_partition(warehouse, "frames", values)
         poses, report = estimate_poses(frames, scans, config, fp, progress=progress)
         return {"poses": poses}, asdict(report)
 

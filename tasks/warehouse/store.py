@@ -16,7 +16,7 @@ import os
 import re
 import time
 import uuid
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -188,14 +188,26 @@ def partition_fingerprint(
     return fp.decode() if fp else None
 
 
-def read_partition(root: WarehouseRoot, table_name: str, values: Mapping[str, object]) -> pa.Table:
-    """All rows of one partition, as the declared schema; empty when it does not exist."""
+def read_partition(
+    root: WarehouseRoot,
+    table_name: str,
+    values: Mapping[str, object],
+    columns: Sequence[str] | None = None,
+) -> pa.Table:
+    """All rows of one partition, as the declared schema (only ``columns`` of it when given);
+    empty when it does not exist."""
     spec = get_spec(table_name)
+    schema = spec.arrow_schema
+    if columns is not None:
+        schema = pa.schema([schema.field(c) for c in columns])
     files, fs = partition_files(root, table_name, values)
     if not files:
-        return spec.arrow_schema.empty_table()
+        return schema.empty_table()
     rows = pa.concat_tables(
-        [pq.read_table(f, schema=spec.arrow_schema, filesystem=fs) for f in files]
+        [
+            pq.read_table(f, schema=spec.arrow_schema, columns=columns, filesystem=fs)
+            for f in files
+        ]
     )
     return distinct_rows(rows) if spec.append_only else rows
 
