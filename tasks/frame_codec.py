@@ -5,10 +5,12 @@ from __future__ import annotations
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 from numpy.typing import NDArray
 
 from tasks.ordered_map import ordered_map
@@ -110,6 +112,21 @@ def poses_by_frame(poses: pa.Table) -> dict[int, F64]:
     return out
 
 
+def in_frame_order(table: pa.Table) -> pa.Table:
+    """``table`` sorted by frame_idx; itself when it already is, as tables read back are: sorting
+    copies every image in it."""
+    idx = table.column("frame_idx")
+    if table.num_rows < 2 or pc.all(pc.greater_equal(idx[1:], idx[:-1])).as_py():
+        return table
+    return table.sort_by("frame_idx")
+
+
+def _rows(table: pa.Table, batch_rows: int = 32) -> Iterator[dict[str, Any]]:
+    """Rows as dicts, converted to Python a batch at a time (not every image at once)."""
+    for batch in table.to_batches(max_chunksize=batch_rows):
+        yield from batch.to_pylist()
+
+
 def iter_frames(
     frames: pa.Table,
     poses: pa.Table | None = None,
@@ -126,32 +143,27 @@ def iter_frames(
     segment label images; with ``rgb_reduce`` > 1 the colour image is decoded at 1/rgb_reduce of
     its size (see decode_rgb), the depth stays at full size.
     """
-    frames = frames.sort_by("frame_idx")
-    cols = frames.select(
-        ["frame_idx", "stamp_ns", "width", "height", "fx", "fy", "cx", "cy", "rgb", "depth_mm"]
-    ).to_pydict()
+    rows = _rows(
+        in_frame_order(frames).select(
+            ["frame_idx", "stamp_ns", "width", "height", "fx", "fy", "cx", "cy", "rgb", "depth_mm"]
+        )
+    )
     pose_of = poses_by_frame(poses) if poses is not None else {}
-    n = len(cols["frame_idx"])
 
-    def load(i: int) -> Frame:
-        idx = int(cols["frame_idx"][i])
-        shape = (int(cols["height"][i]), int(cols["width"][i]))
-        rgb_bytes = (rgb_override or {}).get(idx, cols["rgb"][i])
+    def load(row: dict[str, Any]) -> Frame:
+        idx = int(row["frame_idx"])
+        shape = (int(row["height"]), int(row["width"]))
+        rgb_bytes = (rgb_override or {}).get(idx, row["rgb"])
         rgb = decode_rgb(rgb_bytes, rgb_reduce) if need_rgb else np.zeros((*shape, 3), np.uint8)
         lab = decode_labels(labels[idx]) if labels is not None and idx in labels else None
         return Frame(
             frame_idx=idx,
-            stamp_ns=int(cols["stamp_ns"][i]),
+            stamp_ns=int(row["stamp_ns"]),
             rgb=rgb,
-            depth_m=decode_depth_m(cols["depth_mm"][i], shape),
-            intrinsics=(
-                float(cols["fx"][i]),
-                float(cols["fy"][i]),
-                float(cols["cx"][i]),
-                float(cols["cy"][i]),
-            ),
+            depth_m=decode_depth_m(row["depth_mm"], shape),
+            intrinsics=(float(row["fx"]), float(row["fy"]), float(row["cx"]), float(row["cy"])),
             camera_to_world=pose_of.get(idx),
             labels=lab,
         )
 
-    yield from ordered_map(load, range(n), threads=threads, ahead=max(prefetch - threads, 0))
+    yield from ordered_map(load, rows, threads=threads, ahead=max(prefetch - threads, 0))

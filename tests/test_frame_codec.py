@@ -4,9 +4,16 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pyarrow as pa
 import pytest
 
-from tasks.frame_codec import decode_depth_m, decode_depth_mm, decode_rgb, encode_depth_mm
+from tasks.frame_codec import (
+    decode_depth_m,
+    decode_depth_mm,
+    decode_rgb,
+    encode_depth_mm,
+    in_frame_order,
+)
 
 
 def test_depth_round_trips_every_value() -> None:
@@ -56,3 +63,12 @@ def test_reduced_colour_decode_is_a_smaller_image_of_the_same_scene() -> None:
     assert np.abs(half[:120, :160].astype(int) - area.astype(int)).mean() < 3
     with pytest.raises(ValueError, match="reduce"):
         decode_rgb(jpeg, reduce=3)
+
+
+def test_frame_order_sorts_only_tables_out_of_order() -> None:
+    ordered = pa.table({"frame_idx": [0, 1, 1, 5], "tag": ["a", "b", "c", "d"]})
+    assert in_frame_order(ordered) is ordered  # no copy of a table read back in order
+    shuffled = pa.table({"frame_idx": [5, 1, 0, 1], "tag": ["d", "b", "a", "c"]})
+    back = in_frame_order(shuffled)
+    assert back.column("frame_idx").to_pylist() == [0, 1, 1, 5]
+    assert back.column("tag").to_pylist() == ["a", "b", "c", "d"]  # stable among equal indices

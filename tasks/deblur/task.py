@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from tasks.deblur import DeblurConfig, blur_score, make_deblurrer, select_sharpest, train_deblur_net
 from tasks.deblur.deblurrer import deblur_batch
-from tasks.frame_codec import decode_rgb, encode_rgb_png
+from tasks.frame_codec import decode_rgb, encode_rgb_png, in_frame_order
 from tasks.logs.manifest import LogEntry
 from tasks.registry import ModelRecord, find_model, load_weights, register_model
 from tasks.stage_specs import DEBLUR
@@ -89,7 +89,7 @@ def deblur_task(
     )
 
     def compute(fp: str) -> tuple[dict[str, pa.Table], dict[str, Any]]:
-        frames = read_partition(warehouse, "frames", values).sort_by("frame_idx")
+        frames = in_frame_order(read_partition(warehouse, "frames", values))
         return {"deblurred": deblur_frames(frames, config, state, fp, progress)}, {}
 
     outcome = run_stage(

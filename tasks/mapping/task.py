@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from tasks.frame_codec import iter_frames
+from tasks.frame_codec import in_frame_order, iter_frames
 from tasks.logs.manifest import LogEntry
 from tasks.mapping.appearance import instance_histograms, sample_indices
 from tasks.mapping.build import LogForMap, build_map
@@ -64,7 +64,7 @@ def built_histograms(voxels: pa.Table, logs: list[LogForMap]) -> dict[int, NDArr
     hists: dict[int, NDArray[np.float32]] = {}
     counts: dict[int, NDArray[np.float64]] = {}
     for log in logs:
-        frames = log.frames.sort_by("frame_idx")
+        frames = in_frame_order(log.frames)
         frames = frames.take(sample_indices(frames.num_rows, APPEARANCE_FRAMES_PER_LOG))
         for inst, h in instance_histograms(points, ids, iter_frames(frames, log.poses)).items():
             counts[inst] = counts.get(inst, 0) + h.astype(np.float64)

@@ -10,8 +10,9 @@ import pyarrow as pa
 from numpy.typing import NDArray
 
 import schemas
+from tasks.frame_codec import in_frame_order
 from tasks.poses.config import PoseConfig, PoseError, PoseMethod
-from tasks.poses.frames_io import log_name, sorted_frames
+from tasks.poses.frames_io import log_name
 from tasks.poses.kiss_icp_depth import track_depth_kiss
 from tasks.poses.kiss_icp_lidar import track_lidar
 from tasks.poses.odometry import odometry_gap_problem, odometry_poses
@@ -130,7 +131,7 @@ def estimate_poses(
     if frames.num_rows == 0:
         raise PoseError("estimate_poses: the frames table is empty")
     start = time.perf_counter()
-    frames = sorted_frames(frames)
+    frames = in_frame_order(frames)
     method = resolve_method(frames, scans, config)
     poses, sources, failed = _estimate(frames, scans, method, config, progress)
     poses, fit, snapped = planar_poses(frames, poses, method, config)

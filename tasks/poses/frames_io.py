@@ -44,10 +44,6 @@ def log_name(frames: pa.Table) -> str:
     return f"{row['robot_id']}/{row['env_id']}/{row['log_id']}"
 
 
-def sorted_frames(frames: pa.Table) -> pa.Table:
-    return frames.sort_by([("frame_idx", "ascending")])
-
-
 def frame_stamps_s(frames: pa.Table) -> F64:
     stamps = np.asarray(frames.column("stamp_ns").to_numpy(), dtype=np.int64)
     return np.asarray(stamps * 1e-9, dtype=np.float64)

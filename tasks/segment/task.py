@@ -13,6 +13,7 @@ import pyarrow as pa
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
+from tasks.frame_codec import in_frame_order
 from tasks.logs.manifest import LogEntry
 from tasks.segment.config import SegmentConfig
 from tasks.segment.log import segment_log
@@ -66,7 +67,7 @@ def segment_chunk_task(
     """Segments of the ``chunk``-th of ``n_chunks`` consecutive runs of the log's frames."""
     config = SegmentConfig(**params)
     values = _partition(entry, deblur)
-    frames = read_partition(warehouse, "frames", values).sort_by("frame_idx")
+    frames = in_frame_order(read_partition(warehouse, "frames", values))
     start = frames.num_rows * chunk // n_chunks
     stop = frames.num_rows * (chunk + 1) // n_chunks
     return _segment_frames(warehouse, entry, deblur, config, _fingerprint(inputs, config),
