@@ -13,6 +13,7 @@ from tasks.frame_codec import (
     decode_rgb,
     encode_depth_mm,
     in_frame_order,
+    iter_frames,
 )
 
 
@@ -72,3 +73,24 @@ def test_frame_order_sorts_only_tables_out_of_order() -> None:
     back = in_frame_order(shuffled)
     assert back.column("frame_idx").to_pylist() == [0, 1, 1, 5]
     assert back.column("tag").to_pylist() == ["a", "b", "c", "d"]  # stable among equal indices
+
+
+def test_frames_come_in_frame_order_with_their_own_images() -> None:
+    n, h, w = 40, 8, 12  # more rows than one conversion batch
+    order = np.random.default_rng(0).permutation(n)
+    rgb, depth = [], []
+    for i in order:
+        ok, png = cv2.imencode(".png", np.full((h, w, 3), int(i), np.uint8))
+        assert ok
+        rgb.append(png.tobytes())
+        depth.append(encode_depth_mm(np.full((h, w), 1000 + int(i), np.uint16)))
+    table = pa.table({
+        "frame_idx": pa.array(order, pa.int32()), "stamp_ns": pa.array(order * 10, pa.int64()),
+        "width": [w] * n, "height": [h] * n, "fx": [10.0] * n, "fy": [10.0] * n,
+        "cx": [6.0] * n, "cy": [4.0] * n, "rgb": rgb, "depth_mm": depth,
+    })
+    frames = list(iter_frames(table))
+    assert [f.frame_idx for f in frames] == list(range(n))
+    for f in frames:
+        assert f.stamp_ns == 10 * f.frame_idx and int(f.rgb[0, 0, 0]) == f.frame_idx
+        assert np.allclose(f.depth_m, (1000 + f.frame_idx) * 1e-3)
