@@ -12,12 +12,12 @@ class MapConfig(BaseModel):
     occupancy_voxel: float = Field(
         default=0.05, gt=0, description="occupancy / free-space voxel edge, metres"
     )
-    depth_max: float = Field(default=4.5, gt=0, description="depth beyond this is ignored, metres")
+    depth_max: float = Field(default=4.0, gt=0, description="depth beyond this is ignored, metres")
     pixel_stride: int = Field(
         default=3, ge=1, description="fuse every n-th depth pixel in each image direction"
     )
     min_segment_px: int = Field(
-        default=80,
+        default=150,
         ge=1,
         description="full-resolution pixels a segment needs to start a new instance; smaller"
         " segments can still join existing instances",

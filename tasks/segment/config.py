@@ -32,10 +32,8 @@ class SegmentConfig(BaseModel):
     min_depth_m: float = Field(0.3, gt=0)
     """Depth below this is treated as invalid (sensor minimum range)."""
 
-    max_depth_m: float = Field(4.5, gt=0)
-    """Depth beyond this is treated as invalid: far surfaces are too noisy to segment. A Kinect-
-    class sensor reads to about 4.5 m; cutting at 4.0 m lost objects the log shows only from
-    across a room (with min_segment_area_px and the map's limits, see README)."""
+    max_depth_m: float = Field(4.0, gt=0)
+    """Depth beyond this is treated as invalid: far surfaces are too noisy to segment."""
 
     depth_smoothing_px: int = Field(3, ge=1)
     """Box filter size (working pixels) applied to depth before normals are taken."""
@@ -92,9 +90,8 @@ class SegmentConfig(BaseModel):
     """Flat objects are only looked for on supports at most this far below the camera: lower ones
     are the floor (a robot's camera is about 1 m up), whose tiles and patterns are not objects."""
 
-    min_segment_area_px: int = Field(80, ge=1)
-    """Segments smaller than this many full-resolution pixels are dropped (an 8 cm object 4 m
-    away covers about 130)."""
+    min_segment_area_px: int = Field(150, ge=1)
+    """Segments smaller than this many full-resolution pixels are dropped."""
 
     min_thickness_px: float = Field(6.0, ge=0)
     """Segments thinner than this (area over the longer bounding-box side, full-resolution pixels)
