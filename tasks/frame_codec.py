@@ -121,8 +121,9 @@ def in_frame_order(table: pa.Table) -> pa.Table:
     return table.sort_by("frame_idx")
 
 
-def _rows(table: pa.Table, batch_rows: int = 32) -> Iterator[dict[str, Any]]:
-    """Rows as dicts, converted to Python a batch at a time (not every image at once)."""
+def rows_in_batches(table: pa.Table, batch_rows: int = 32) -> Iterator[dict[str, Any]]:
+    """Rows as dicts, converted to Python a batch at a time: the images of a long log are not
+    all copied out of Arrow at once."""
     for batch in table.to_batches(max_chunksize=batch_rows):
         yield from batch.to_pylist()
 
@@ -143,7 +144,7 @@ def iter_frames(
     segment label images; with ``rgb_reduce`` > 1 the colour image is decoded at 1/rgb_reduce of
     its size (see decode_rgb), the depth stays at full size.
     """
-    rows = _rows(
+    rows = rows_in_batches(
         in_frame_order(frames).select(
             ["frame_idx", "stamp_ns", "width", "height", "fx", "fy", "cx", "cy", "rgb", "depth_mm"]
         )

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any
 
 import cv2
 import numpy as np
@@ -57,13 +55,6 @@ def camera_intrinsics(frames: pa.Table) -> Pinhole:
         raise PoseError(f"log {log_name(frames)}: frames have {len(distinct)} different intrinsics")
     w, h, fx, fy, cx, cy = distinct.pop()
     return Pinhole(int(w), int(h), float(fx), float(fy), float(cx), float(cy))
-
-
-def column_values(frames: pa.Table, *names: str, batch_rows: int = 64) -> Iterator[tuple[Any, ...]]:
-    """Rows of ``names`` as Python values, converted a batch at a time: the images of a long log
-    are not all copied out of Arrow at once."""
-    for batch in frames.select(list(names)).to_batches(max_chunksize=batch_rows):
-        yield from zip(*(batch.column(k).to_pylist() for k in range(len(names))), strict=True)
 
 
 def decode_depth(data: bytes | None, cam: Pinhole) -> U16 | None:

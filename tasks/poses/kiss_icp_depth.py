@@ -7,8 +7,9 @@ import pyarrow as pa
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from tasks.frame_codec import rows_in_batches
 from tasks.poses.config import PoseConfig
-from tasks.poses.frames_io import back_project, camera_intrinsics, column_values, decode_depth
+from tasks.poses.frames_io import back_project, camera_intrinsics, decode_depth
 from tasks.poses.kiss import make_kiss_icp, register_checked
 
 F64 = NDArray[np.float64]
@@ -28,9 +29,9 @@ def track_depth_kiss(frames: pa.Table, config: PoseConfig, progress: bool) -> tu
     n = frames.num_rows
     poses = np.tile(np.eye(4), (n, 1, 1))
     failed = 0
-    rows = column_values(frames, "depth_mm")
-    for i, (data,) in enumerate(tqdm(rows, total=n, desc="kiss-icp depth", disable=not progress)):
-        depth = decode_depth(data, cam)
+    rows = rows_in_batches(frames.select(["depth_mm"]))
+    for i, row in enumerate(tqdm(rows, total=n, desc="kiss-icp depth", disable=not progress)):
+        depth = decode_depth(row["depth_mm"], cam)
         points = back_project(depth, cam, config.depth_stride) if depth is not None else None
         if points is None or len(points) < MIN_POINTS:
             kiss.last_pose = kiss.last_pose @ kiss.last_delta

@@ -10,13 +10,12 @@ import pyarrow as pa
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from tasks.frame_codec import decode_rgb
+from tasks.frame_codec import decode_rgb, rows_in_batches
 from tasks.o3d import o3d
 from tasks.poses.config import PoseConfig
 from tasks.poses.frames_io import (
     Pinhole,
     camera_intrinsics,
-    column_values,
     decode_depth,
     resize_rgbd,
 )
@@ -36,10 +35,10 @@ def _rgbd_images(frames: pa.Table, full: Pinhole, cam: Pinhole) -> Iterator[RGBD
     """Open3D RGBD images at the tracking resolution ``cam`` (frames are stored at ``full``);
     None for frames without usable images."""
     size = (cam.width, cam.height)
-    for rgb_bytes, depth_bytes in column_values(frames, "rgb", "depth_mm"):
-        depth = decode_depth(depth_bytes, full)
+    for row in rows_in_batches(frames.select(["rgb", "depth_mm"])):
+        depth = decode_depth(row["depth_mm"], full)
         try:
-            rgb = decode_rgb(rgb_bytes)
+            rgb = decode_rgb(row["rgb"])
         except ValueError:
             rgb = None
         if depth is None or rgb is None or rgb.shape[:2] != depth.shape:
