@@ -55,8 +55,8 @@ def test_kiss_icp_depth_tracks_sevenscenes(kitchen: tuple[pa.Table, np.ndarray])
 
 def test_estimators_are_deterministic(kitchen: tuple[pa.Table, np.ndarray]) -> None:
     """KISS-ICP repeats bit for bit. Open3D's RGB-D odometry on one thread did here too, but once,
-    on another machine, its float32 reductions came out a few ULPs apart and the last of 20 poses
-    moved by 5 um; so its poses are held to 0.1 mm. On two threads they differ by 0.4-2.5 mm."""
+    on another machine, two runs ended 5 um apart at the last of 20 poses (the cause was not
+    found), so its poses are held to 0.1 mm. On two threads they differ by 0.3-2.5 mm."""
     frames = kitchen[0].slice(0, 20)
     for method in ("rgbd_odometry", "kiss_icp_depth"):
         config = PoseConfig(method=method)  # type: ignore[arg-type]

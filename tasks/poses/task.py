@@ -33,9 +33,10 @@ def poses_task(
 
     def compute(fp: str) -> tuple[dict[str, Any], dict[str, Any]]:
         scans = read_partition(warehouse, "scans", values)
-        frames = read_partition(warehouse, "frames", values, frame_metadata_columns())
-        if resolve_method(frames, scans, config) in IMAGE_METHODS:
-            frames = read_partition(warehouse, "frames", values)
+        columns = None if config.method in IMAGE_METHODS else frame_metadata_columns()
+        frames = read_partition(warehouse, "frames", values, columns)
+        if columns is not None and resolve_method(frames, scans, config) in IMAGE_METHODS:
+            frames = read_partition(warehouse, "frames", values)  # 'auto' chose RGB-D odometry
         poses, report = estimate_poses(frames, scans, config, fp, progress=progress)
         return {"poses": poses}, asdict(report)
 
