@@ -547,13 +547,24 @@ def bench_map(
     world: Annotated[
         Path | None, typer.Option(help="Demo-world folder (default: generate seed 0).")
     ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set", help="Stage parameter, as for `run` (segment.min_segment_area_px=100)."
+        ),
+    ] = None,
 ) -> None:
     """Map/crop quality on the demo world and pipeline frames/s on 7-Scenes."""
     from tasks.bench_map import run_bench_map
 
+    params = _parse_sets(set_)
     _print_json(
         run_bench_map(
-            _data_root(data), frames, tuple(deblur or ["none", "classical", "learned"]), world
+            _data_root(data),
+            frames,
+            tuple(deblur or ["none", "classical", "learned"]),
+            world,
+            params,
         )
     )
 

@@ -47,13 +47,26 @@ def _timed(fn: Any, *args: Any) -> tuple[Any, float]:
 
 
 def run_pipeline_timed(
-    warehouse: Path, entry: LogEntry, deblur: str, seed: int = 0
+    warehouse: Path,
+    entry: LogEntry,
+    deblur: str,
+    seed: int = 0,
+    params: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """Every stage of `bridgenav run` on one log, with each stage's wall time."""
+    """Every stage of `bridgenav run` on one log, with each stage's wall time; ``params`` holds
+    stage parameter overrides as `bridgenav run --set` gives them (poses, segment, map, crops)."""
+    params = params or {}
     times: dict[str, float] = {}
     ing, times["ingest"] = _timed(ingest_task.fn, warehouse, entry, {}, False, False)
     pos, times["poses"] = _timed(
-        poses_task.fn, warehouse, entry, ing["fingerprint"], "auto", False, False
+        poses_task.fn,
+        warehouse,
+        entry,
+        ing["fingerprint"],
+        "auto",
+        False,
+        False,
+        params.get("poses", {}),
     )
     base = {"frames": ing["fingerprint"], "poses": pos["fingerprint"]}
     model = None
@@ -73,7 +86,7 @@ def run_pipeline_timed(
         )
         base["deblurred"] = deb["fingerprint"]
     seg, times["segment"] = _timed(
-        segment_task.fn, warehouse, entry, base, deblur, {}, False, False
+        segment_task.fn, warehouse, entry, base, deblur, params.get("segment", {}), False, False
     )
     built, times["map"] = _timed(
         map_task.fn,
@@ -82,7 +95,7 @@ def run_pipeline_timed(
         [entry],
         {entry.log_id: seg["fingerprint"] + ":" + base["poses"]},
         deblur,
-        {},
+        params.get("map", {}),
         False,
         False,
     )
@@ -93,8 +106,8 @@ def run_pipeline_timed(
         {**base, "map": built["fingerprint"]},
         deblur,
         built["map_version"],
-        {},
-        {},
+        params.get("map", {}),
+        params.get("crops", {}),
         False,
         False,
     )
@@ -122,6 +135,7 @@ def bench_map_speed(
     data_root: Path,
     n_frames: int = 600,
     deblur_options: tuple[str, ...] = ("none", "classical", "learned"),
+    params: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """7-Scenes as a compressed ROS1 bag with TF (as robots record it), raw to crops."""
     src = data_root / "sevenscenes-redkitchen"
@@ -133,18 +147,20 @@ def bench_map_speed(
         for deblur in deblur_options:
             wh = Path(tmp) / f"wh-{deblur}"
             entry = LogEntry(bag, "bench", "kitchen", "kitchen")
-            out[f"deblur={deblur}"] = run_pipeline_timed(wh, entry, deblur)
+            out[f"deblur={deblur}"] = run_pipeline_timed(wh, entry, deblur, params=params)
     return out
 
 
-def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
+def bench_map_quality(
+    world: Path, deblur: str = "none", params: dict[str, dict[str, Any]] | None = None
+) -> dict[str, Any]:
     """The world's log raw -> crops, then instances and crops against its ground truth."""
     truth = WorldTruth(world)
     bag = next(p for p in sorted(world.iterdir()) if p.suffix == ".bag")
     with tempfile.TemporaryDirectory(prefix="bridgenav-bench-world-") as tmp:
         wh = Path(tmp)
         entry = LogEntry(bag, "bench", "world", "world")
-        timing = run_pipeline_timed(wh, entry, deblur)
+        timing = run_pipeline_timed(wh, entry, deblur, params=params)
         built = next(r for r in _stage_partitions(wh, "map"))
         voxels = read_partition(wh, "voxels", built)
         crops = read_partition(wh, "crops", {**built, "log_id": "world"})
@@ -156,7 +172,7 @@ def bench_map_quality(world: Path, deblur: str = "none") -> dict[str, Any]:
         near = match_map(truth, voxels, poses, seen, tolerance_voxels=LINK_TOLERANCE_VOXELS)
         labels = crop_label_accuracy(truth, crops, matched["object_of_instance"])
         near_labels = crop_label_accuracy(truth, crops, near["object_of_instance"])
-    rule = CropConfig.model_validate({})
+    rule = CropConfig.model_validate((params or {}).get("crops", {}))
     views = crop_view_frames(
         truth, frames["stamp_ns"].to_pylist(), rule.min_side_px, rule.min_area_px
     )
@@ -228,13 +244,20 @@ def _stage_partitions(root: Path, stage: str) -> list[dict[str, Any]]:
 
 
 def run_bench_map(
-    data_root: Path, n_frames: int, deblur_options: tuple[str, ...], world: Path | None
+    data_root: Path,
+    n_frames: int,
+    deblur_options: tuple[str, ...],
+    world: Path | None,
+    params: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    out: dict[str, Any] = {"speed_7scenes": bench_map_speed(data_root, n_frames, deblur_options)}
+    out: dict[str, Any] = {
+        "params": {k: v for k, v in (params or {}).items() if v},
+        "speed_7scenes": bench_map_speed(data_root, n_frames, deblur_options, params),
+    }
     if world is None:
         with tempfile.TemporaryDirectory(prefix="bridgenav-bench-worldgen-") as tmp:
             generate_world(Path(tmp) / "world", seed=0, progress=False)
-            out["demo_world"] = bench_map_quality(Path(tmp) / "world")
+            out["demo_world"] = bench_map_quality(Path(tmp) / "world", params=params)
     else:
-        out["demo_world"] = bench_map_quality(world)
+        out["demo_world"] = bench_map_quality(world, params=params)
     return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
@@ -96,3 +97,21 @@ def test_force_recomputes_a_stage_and_everything_after_it() -> None:
     assert not forced("crops", None)
     with pytest.raises(ValueError, match="unknown stage"):
         forced("map", "segmentation")
+
+
+def test_the_map_benchmark_runs_the_stages_with_the_parameters_given(
+    kitchen_log: LogEntry, tmp_path: Path
+) -> None:
+    """`bench map --set` reaches the stages: a segment size limit nothing passes leaves the map
+    empty and cuts no crops, where the defaults give both."""
+    from tasks.bench_map import run_pipeline_timed
+
+    plain = run_pipeline_timed(tmp_path / "plain", kitchen_log, "none")
+    assert plain["instances"] > 0 and plain["crops"] > 0
+    huge = {"segment": {"min_segment_area_px": 10**7}}
+    limited = run_pipeline_timed(tmp_path / "limited", kitchen_log, "none", params=huge)
+    assert limited["instances"] == 0 and limited["crops"] == 0
+    runs = connect(tmp_path / "limited").sql(
+        "SELECT params_json FROM stage_runs WHERE stage = 'segment'"
+    ).fetchall()
+    assert [json.loads(p)["min_segment_area_px"] for (p,) in runs] == [10**7]

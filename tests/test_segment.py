@@ -136,6 +136,35 @@ def test_objects_stay_whole_with_holes_in_their_depth(tabletop: Tabletop) -> Non
         assert counts.max() / seen.sum() >= 0.7, f"object {obj}: {counts.max() / seen.sum():.2f}"
 
 
+def test_a_thin_object_losing_its_silhouette_depth_is_kept_when_grown_over_it() -> None:
+    """A 1.5 cm pole (7-8 px wide) whose silhouette a depth camera drops (2 px each side of the
+    edge, as at real depth steps): what is left fails the thickness rule, unless segments grow
+    over the missing depth before it is applied. Grown, the segment's pixels with depth are the
+    pole's, so the map gets nothing more than the pole."""
+    from tasks.o3d import o3d
+
+    legacy = o3d.geometry.TriangleMesh
+    table = legacy.create_box(2.0, 2.0, 0.05).translate((-1.0, -0.6, -0.05))
+    pole = legacy.create_box(0.015, 0.015, 0.25).translate((0.0, 0.15, 0.0))
+    pose = _look_at(np.array([0.0, -1.0, 0.6]), np.array([0.0, 0.15, 0.1]))
+    rgb, depth, ids = _render([(table, (170, 120, 70)), (pole, (230, 230, 230))], pose)
+    on_pole = (ids == 1).astype(np.uint8)
+    kernel = np.ones((3, 3), np.uint8)
+    outside = cv2.dilate(on_pole, kernel, iterations=2)
+    silhouette = outside > cv2.erode(on_pole, kernel, iterations=2)
+    depth = np.where(silhouette, 0.0, depth).astype(np.float32)
+    seen = (ids == 1) & (depth > 0)
+    assert seen.sum() > 300
+
+    plain = segment_frame(rgb, depth, INTRINSICS, SegmentConfig(), pose)
+    assert (plain[seen] > 0).mean() < 0.05
+    grown = segment_frame(rgb, depth, INTRINSICS, SegmentConfig(grow_over_missing_depth=True), pose)
+    segment = int(np.bincount(grown[seen]).argmax())
+    assert segment > 0 and (grown[seen] == segment).mean() > 0.95
+    with_depth = (grown == segment) & (depth > 0)
+    assert (ids[with_depth] == 1).mean() > 0.95
+
+
 def _shelf_with_bottle(
     bottle_colour: tuple[int, int, int],
 ) -> tuple[NDArray[np.uint8], NDArray[np.float32], NDArray[np.bool_], NDArray[np.float64]]:

@@ -108,14 +108,18 @@ def _sized(
     furniture: NDArray[np.bool_],
     config: SegmentConfig,
 ) -> tuple[Labels, NDArray[np.bool_]]:
-    """The object-sized clusters, grown back over their cut boundary (inside ``grow_into``),
-    and per cluster id whether it is too big to be an object (``furniture`` ones always are).
+    """The object-sized clusters, grown back over their cut boundary (inside ``grow_into``, and
+    over pixels with no depth with ``grow_over_missing_depth``), and per cluster id whether it
+    is too big to be an object (``furniture`` ones always are).
 
     Pixel area and thickness are measured after growing: on a small or far object the cut ring
     is a large share of its pixels. The 3D extent is measured before, as the ring also holds
     pixels from across a depth step, which would stretch it to the surface behind."""
     extent = label_extents(clusters, count, frame)
-    clusters = _grow(clusters, frame.valid & grow_into)
+    allowed = frame.valid & grow_into
+    if config.grow_over_missing_depth:
+        allowed |= ~frame.valid
+    clusters = _grow(clusters, allowed)
     area, longer_side = _areas_and_sides(clusters, count)
     thickness = area / np.maximum(longer_side, 1)
     too_big = furniture | _too_big(area, extent, clusters.size, config)

@@ -90,6 +90,13 @@ class SegmentConfig(BaseModel):
     """Flat objects are only looked for on supports at most this far below the camera: lower ones
     are the floor (a robot's camera is about 1 m up), whose tiles and patterns are not objects."""
 
+    grow_over_missing_depth: bool = False
+    """Whether segments are also grown over the pixels with no depth next to them before the
+    size and thickness rules below are applied. A depth camera drops the pixels along an
+    object's silhouette; on a thin object (a doll's limbs, a pole) too few are left to pass
+    ``min_thickness_px``. Pixels with no depth give the map no point, so this changes which
+    segments pass, not what is fused. Off by default: see README (map quality and retrieval)."""
+
     min_segment_area_px: int = Field(150, ge=1)
     """Segments smaller than this many full-resolution pixels are dropped."""
 
