@@ -200,6 +200,43 @@ def _parse_sets(values: list[str] | None) -> dict[str, dict[str, Any]]:
     return out
 
 
+#: Training settings that have options of their own on `train`.
+_TRAIN_OWN_OPTIONS = ("method", "shots", "seed")
+
+
+def _parse_train_sets(values: list[str] | None) -> dict[str, Any]:
+    """``--set lr=0.05 --set augment.blur_p=0.3`` -> {"lr": 0.05, "augment": {"blur_p": 0.3}},
+    checked against TrainConfig here, so a misspelt name fails before any data is read."""
+    from pydantic import ValidationError
+
+    from tasks.train.config import TrainConfig
+
+    out: dict[str, Any] = {}
+    for item in values or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise typer.BadParameter(f"{item!r}: expected NAME=VALUE (a TrainConfig field)")
+        if key in _TRAIN_OWN_OPTIONS:
+            raise typer.BadParameter(f"{item!r}: {key} has its own option, --{key}")
+        try:
+            value: Any = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        group, dot, name = key.partition(".")
+        if dot:
+            out.setdefault(group, {})[name] = value
+        else:
+            out[key] = value
+    try:
+        TrainConfig(**out)
+    except ValidationError as err:
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in err.errors()
+        )
+        raise typer.BadParameter(f"--set {' '.join(values or [])}: {problems}") from err
+    return out
+
+
 RunnerOpt = Annotated[
     str,
     typer.Option(
@@ -229,63 +266,95 @@ def _runner_spec(runner: str, dask_address: str | None, dask_workers: int) -> An
     )
 
 
-@app.command()
-def run(
-    logs: Annotated[
-        list[Path], typer.Argument(help="ROS1 .bag, ROS2 .db3/.mcap, or frame folders.")
-    ],
-    robot_id: Annotated[str | None, typer.Option(help="Robot that recorded the logs.")] = None,
-    env_id: Annotated[str | None, typer.Option(help="Environment (home) the logs are of.")] = None,
-    manifest: Annotated[
-        Path | None, typer.Option(help="CSV with columns path,robot_id,env_id[,log_id].")
-    ] = None,
-    deblur: Annotated[str, typer.Option(help="none, classical or learned.")] = "none",
-    pose_method: Annotated[
-        str, typer.Option(help="auto, odometry, kiss_icp_lidar, kiss_icp_depth, rgbd_odometry.")
-    ] = "auto",
-    set_: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--set",
-            help="Stage parameter, e.g. segment.min_segment_area_px=200 "
-            "(stages: poses, segment, map, crops; repeatable).",
-        ),
-    ] = None,
-    force: Annotated[
-        str | None, typer.Option(help="Recompute this stage and every later one.")
-    ] = None,
-    max_frames: Annotated[int | None, typer.Option(help="Read at most this many frames.")] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the learned deblur network.")] = 0,
-    runner: RunnerOpt = "thread",
-    dask_address: DaskAddressOpt = None,
-    dask_workers: DaskWorkersOpt = 2,
-    segment_chunks: SegmentChunksOpt = 1,
-) -> None:
-    """Take logs from raw to crops: ingest, poses, deblur, segment, map, crops."""
-    root = _prefect()
-    from flows.run import run_flow
-    from flows.runners import call_with_runner
-    from tasks.logs.manifest import resolve_logs
+def _pipeline_command(until: str | None) -> Any:
+    """The `run` command, or with ``until`` the command that runs the pipeline up to that stage
+    (the earlier stages only where their outputs are not current)."""
 
-    sets = _parse_sets(set_)
-    wait_ready()
-    summary = call_with_runner(
-        run_flow,
-        _runner_spec(runner, dask_address, dask_workers),
-        warehouse=root,
-        logs=resolve_logs(logs, manifest, robot_id, env_id),
-        options={"max_frames": max_frames} if max_frames else {},
-        pose_method=pose_method,
-        deblur=deblur,
-        pose_params=sets["poses"],
-        segment_params=sets["segment"],
-        map_params=sets["map"],
-        crop_params=sets["crops"],
-        force_from=force,
-        seed=seed,
-        segment_chunks=segment_chunks,
-    )
-    _print_json(summary)
+    def command(
+        logs: Annotated[
+            list[Path], typer.Argument(help="ROS1 .bag, ROS2 .db3/.mcap, or frame folders.")
+        ],
+        robot_id: Annotated[str | None, typer.Option(help="Robot that recorded the logs.")] = None,
+        env_id: Annotated[
+            str | None, typer.Option(help="Environment (home) the logs are of.")
+        ] = None,
+        manifest: Annotated[
+            Path | None, typer.Option(help="CSV with columns path,robot_id,env_id[,log_id].")
+        ] = None,
+        deblur: Annotated[
+            str, typer.Option(help="none, classical or learned.")
+        ] = "none" if until != "deblur" else "classical",
+        pose_method: Annotated[
+            str,
+            typer.Option(help="auto, odometry, kiss_icp_lidar, kiss_icp_depth, rgbd_odometry."),
+        ] = "auto",
+        set_: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--set",
+                help="Stage parameter, e.g. segment.min_segment_area_px=200 "
+                "(stages: poses, segment, map, crops; repeatable).",
+            ),
+        ] = None,
+        force: Annotated[
+            str | None, typer.Option(help="Recompute this stage and every later one.")
+        ] = None,
+        max_frames: Annotated[
+            int | None, typer.Option(help="Read at most this many frames.")
+        ] = None,
+        seed: Annotated[int, typer.Option(help="Seed of the learned deblur network.")] = 0,
+        runner: RunnerOpt = "thread",
+        dask_address: DaskAddressOpt = None,
+        dask_workers: DaskWorkersOpt = 2,
+        segment_chunks: SegmentChunksOpt = 1,
+    ) -> None:
+        sets = _parse_sets(set_)
+        from flows.run import check_until
+
+        try:
+            check_until(until, deblur)
+        except ValueError as err:
+            raise typer.BadParameter(str(err)) from err
+        root = _prefect()
+        from flows.run import run_flow
+        from flows.runners import call_with_runner
+        from tasks.logs.manifest import resolve_logs
+
+        wait_ready()
+        summary = call_with_runner(
+            run_flow if until is None else run_flow.with_options(name=until),
+            _runner_spec(runner, dask_address, dask_workers),
+            warehouse=root,
+            logs=resolve_logs(logs, manifest, robot_id, env_id),
+            options={"max_frames": max_frames} if max_frames else {},
+            pose_method=pose_method,
+            deblur=deblur,
+            pose_params=sets["poses"],
+            segment_params=sets["segment"],
+            map_params=sets["map"],
+            crop_params=sets["crops"],
+            force_from=force,
+            seed=seed,
+            segment_chunks=segment_chunks,
+            until=until,
+        )
+        _print_json(summary)
+
+    return command
+
+
+_STEP_HELP = {
+    None: "Take logs from raw to crops: ingest, poses, deblur, segment, map, crops.",
+    "deblur": "Run the pipeline up to deblur (classical or learned) and stop; earlier stages "
+    "run only where their outputs are not current.",
+    "segment": "Run the pipeline up to segmentation and stop; earlier stages run only where "
+    "their outputs are not current.",
+    "map": "Run the pipeline up to each environment's instance voxel map and stop; earlier "
+    "stages run only where their outputs are not current.",
+    "crops": "Run the pipeline up to the crops table, its last stage: the same as `run`.",
+}
+for _until, _help in _STEP_HELP.items():
+    app.command(_until or "run", help=_help)(_pipeline_command(_until))
 
 
 EnvOpt = Annotated[str | None, typer.Option(help="Environment (home); default home0.")]
@@ -467,14 +536,23 @@ def train(
             "there are several, else 1.",
         ),
     ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="Training setting, e.g. lr=0.05 or augment.blur_p=0.3 (any TrainConfig field "
+            "but method, shots and seed; repeatable; recorded with the model).",
+        ),
+    ] = None,
 ) -> None:
     """Fine-tune an image encoder so robot crops match phone photos; register the model."""
+    overrides = _parse_train_sets(set_)
     root = _prefect()
     from flows.learn import train_flow
 
-    overrides = {
-        k: v for k, v in {"epochs": epochs, "input_size": input_size}.items() if v is not None
-    }
+    overrides.update(
+        {k: v for k, v in {"epochs": epochs, "input_size": input_size}.items() if v is not None}
+    )
     wait_ready()
     _print_json(
         train_flow(

@@ -1,5 +1,9 @@
 """Flow ``run``: logs from raw to crops (ingest, poses, deblur, segment, map, crops).
 
+The flows ``deblur``, ``segment``, ``map`` and ``crops`` are this flow stopped after that stage
+(``until``): the stages before it run only where their outputs are not current, and none after it
+runs, so one stage can be re-run on its own after a change of its parameters.
+
 Every per-log stage is submitted to the flow's task runner, so with a parallel runner (see
 flows/runners.py) independent logs run at the same time: ingest and poses, deblur and segment
 (optionally in frame chunks), then each environment's map once its logs are segmented, then the
@@ -55,9 +59,27 @@ class _Run:
     seed: int
     progress: bool
     segment_chunks: int
+    until: str | None = None
 
     def force(self, stage: str) -> bool:
         return forced(stage, self.force_from)
+
+    def stops_after(self, stage: str) -> bool:
+        return self.until == stage
+
+
+#: The stages a flow can stop after (ingest and poses are the ``ingest`` flow).
+STEP_STAGES = ("deblur", "segment", "map", "crops")
+
+
+def check_until(until: str | None, deblur: str) -> None:
+    """A clear error for a stage the run cannot stop after."""
+    if until is None:
+        return
+    if until not in STEP_STAGES:
+        raise ValueError(f"cannot stop after stage {until!r}; stages: {', '.join(STEP_STAGES)}")
+    if until == "deblur" and deblur == "none":
+        raise ValueError("deblur 'none' has no deblur stage to run; choose classical or learned")
 
 
 @flow(name="run", task_runner=ThreadPoolTaskRunner(max_workers=1))
@@ -75,10 +97,13 @@ def run_flow(
     seed: int = 0,
     progress: bool = True,
     segment_chunks: int = 1,
+    until: str | None = None,
 ) -> dict[str, Any]:
-    """``segment_chunks`` > 1 splits each log's frames into that many segmentation tasks."""
+    """``segment_chunks`` > 1 splits each log's frames into that many segmentation tasks;
+    ``until`` names the stage to stop after (see the module docstring)."""
     if segment_chunks < 1:
         raise ValueError(f"segment_chunks must be at least 1, got {segment_chunks}")
+    check_until(until, deblur)
     run = _Run(
         warehouse,
         deblur,
@@ -90,6 +115,7 @@ def run_flow(
         seed,
         progress,
         segment_chunks,
+        until,
     )
     try:
         return _run(run, logs, options or {}, pose_method)
@@ -119,6 +145,13 @@ def _run(run: _Run, logs: list[LogEntry], options: dict[str, Any], pose_method: 
     envs = {env: [e for e in logs if e.env_id == env] for env in sorted({e.env_id for e in logs})}
     models = {env: _deblur_model(run, env, env_logs, ingested) for env, env_logs in envs.items()}
     deblurred = {e.log_id: _deblur(run, e, ingested[e.log_id], models[e.env_id]) for e in logs}
+    stages: dict[str, dict[str, Future | None]] = {
+        e.log_id: {"ingest": ingested[e.log_id], "poses": posed[e.log_id],
+                   "deblur": deblurred[e.log_id]}
+        for e in logs
+    }
+    if run.stops_after("deblur"):
+        return _summary(stages, models, {})
     inputs: dict[str, dict[str, str]] = {}
     segmented: dict[str, Future] = {}
     for e in logs:
@@ -130,40 +163,46 @@ def _run(run: _Run, logs: list[LogEntry], options: dict[str, Any], pose_method: 
         if (deblur_future := deblurred[e.log_id]) is not None:
             inputs[e.log_id]["deblurred"] = deblur_future.result()["fingerprint"]
             waits.append(deblur_future)
-        segmented[e.log_id] = _segment(run, e, inputs[e.log_id], waits)
-    built = {env: _map(run, env, env_logs, inputs, segmented) for env, env_logs in envs.items()}
-    cropped = {
-        e.log_id: crops_task.submit(
-            run.warehouse,
-            e,
-            {**inputs[e.log_id], "map": built[e.env_id].result()["fingerprint"]},
-            run.deblur,
-            built[e.env_id].result()["map_version"],
-            run.map_params,
-            run.crop_params,
-            run.force("crops"),
-            run.progress,
-            return_state=False,
-            wait_for=[built[e.env_id]],
+        segmented[e.log_id] = stages[e.log_id]["segment"] = _segment(
+            run, e, inputs[e.log_id], waits
         )
-        for e in logs
+    if run.stops_after("segment"):
+        return _summary(stages, models, {})
+    built = {env: _map(run, env, env_logs, inputs, segmented) for env, env_logs in envs.items()}
+    if not run.stops_after("map"):
+        for e in logs:
+            stages[e.log_id]["crops"] = crops_task.submit(
+                run.warehouse,
+                e,
+                {**inputs[e.log_id], "map": built[e.env_id].result()["fingerprint"]},
+                run.deblur,
+                built[e.env_id].result()["map_version"],
+                run.map_params,
+                run.crop_params,
+                run.force("crops"),
+                run.progress,
+                return_state=False,
+                wait_for=[built[e.env_id]],
+            )
+    return _summary(stages, models, built)
+
+
+def _summary(
+    stages: dict[str, dict[str, Future | None]],
+    models: dict[str, PrefectFuture[str] | None],
+    built: dict[str, Future],
+) -> Summary:
+    """Each log's stage results, and each environment's map where the run built one."""
+    per_log = {
+        log: {s: f.result() for s, f in by_stage.items() if f is not None}
+        for log, by_stage in stages.items()
     }
-    per_log: dict[str, Summary] = {}
-    for e in logs:
-        stages: dict[str, Future | None] = {
-            "ingest": ingested[e.log_id],
-            "poses": posed[e.log_id],
-            "deblur": deblurred[e.log_id],
-            "segment": segmented[e.log_id],
-            "crops": cropped[e.log_id],
-        }
-        per_log[e.log_id] = {s: f.result() for s, f in stages.items() if f is not None}
     maps = {
         env: {
             "deblur_model": model.result() if (model := models[env]) else None,
-            **built[env].result(),
+            **future.result(),
         }
-        for env in envs
+        for env, future in built.items()
     }
     return {"logs": per_log, "maps": maps}
 

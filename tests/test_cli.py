@@ -15,6 +15,10 @@ SUBCOMMANDS = [
     "world",
     "ingest",
     "run",
+    "deblur",
+    "segment",
+    "map",
+    "crops",
     "photos",
     "import-crops",
     "train",
@@ -55,3 +59,18 @@ def test_console_script_is_installed() -> None:
     exe = Path(sys.executable).with_name("bridgenav")
     out = subprocess.run([str(exe), "--help"], capture_output=True, text=True, check=False)
     assert out.returncode == 0 and "ingest" in out.stdout
+
+
+def test_train_settings_are_parsed_and_checked_before_training() -> None:
+    from flows.cli import _parse_train_sets
+
+    assert _parse_train_sets(["lr=0.05", "augment.blur_p=0.3", "photo_scales=[1.0]"]) == {
+        "lr": 0.05,
+        "augment": {"blur_p": 0.3},
+        "photo_scales": [1.0],
+    }
+    for bad, named in (("lrr=0.1", "lrr"), ("augment.blur_p=2", "augment.blur_p"),
+                       ("seed=3", "--seed"), ("lr", "NAME=VALUE")):
+        result = runner.invoke(app, ["train", "--set", bad])
+        assert result.exit_code != 0, bad
+        assert named in result.output, result.output

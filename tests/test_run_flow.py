@@ -14,6 +14,7 @@ from flows.run import forced, run_flow
 from tasks.logs.fixtures import sevenscenes_to_log
 from tasks.logs.manifest import LogEntry
 from tasks.warehouse.catalog import connect
+from tasks.warehouse.store import read_table
 
 STAGES = ("ingest", "poses", "segment", "crops")
 
@@ -115,3 +116,40 @@ def test_the_map_benchmark_runs_the_stages_with_the_parameters_given(
         "SELECT params_json FROM stage_runs WHERE stage = 'segment'"
     ).fetchall()
     assert [json.loads(p)["min_segment_area_px"] for (p,) in runs] == [10**7]
+
+
+def _stage_runs(warehouse: Path) -> dict[str, int]:
+    runs = read_table(warehouse, "stage_runs", filters=[("status", "=", "done")])
+    stages = runs["stage"].to_pylist()
+    return {s: stages.count(s) for s in set(stages)}
+
+
+def test_a_stage_runs_on_its_own_with_nothing_after_it(
+    kitchen_log: LogEntry, tmp_path: Path
+) -> None:
+    """`bridgenav segment|map` stop after their stage; the stages before come from the cache."""
+    segmented = run_flow(warehouse=tmp_path, logs=[kitchen_log], until="segment", progress=False)
+    assert list(segmented["logs"]["kitchen"]) == ["ingest", "poses", "segment"]
+    assert segmented["maps"] == {}
+    assert _stage_runs(tmp_path) == {"ingest": 1, "poses": 1, "segment": 1}
+
+    mapped = run_flow(warehouse=tmp_path, logs=[kitchen_log], until="map", progress=False)
+    assert all(mapped["logs"]["kitchen"][s]["cached"] for s in ("ingest", "poses", "segment"))
+    assert not mapped["maps"]["kitchen"]["cached"] and "crops" not in mapped["logs"]["kitchen"]
+
+    # a segmentation parameter given to `bridgenav segment` re-runs segmentation only
+    resegmented = run_flow(warehouse=tmp_path, logs=[kitchen_log], until="segment",
+                           segment_params={"min_segment_area_px": 400}, progress=False)
+    assert not resegmented["logs"]["kitchen"]["segment"]["cached"]
+    assert _stage_runs(tmp_path) == {"ingest": 1, "poses": 1, "segment": 2, "map": 1}
+
+    whole = run_flow(warehouse=tmp_path, logs=[kitchen_log],
+                     segment_params={"min_segment_area_px": 400}, progress=False)
+    assert whole["logs"]["kitchen"]["segment"]["cached"]
+    assert not whole["maps"]["kitchen"]["cached"] and whole["logs"]["kitchen"]["crops"]["rows"]
+    assert whole["maps"]["kitchen"]["map_version"] != mapped["maps"]["kitchen"]["map_version"]
+
+    with pytest.raises(ValueError, match="cannot stop after stage 'poses'"):
+        run_flow(warehouse=tmp_path, logs=[kitchen_log], until="poses", progress=False)
+    with pytest.raises(ValueError, match="no deblur stage"):
+        run_flow(warehouse=tmp_path, logs=[kitchen_log], until="deblur", progress=False)
