@@ -237,6 +237,9 @@ def _parse_train_sets(values: list[str] | None) -> dict[str, Any]:
     return out
 
 
+ForceOpt = Annotated[
+    str | None, typer.Option(help="Recompute this stage and every later one.")
+]
 RunnerOpt = Annotated[
     str,
     typer.Option(
@@ -296,9 +299,7 @@ def _pipeline_command(until: str | None) -> Any:
                 "(stages: poses, segment, map, crops; repeatable).",
             ),
         ] = None,
-        force: Annotated[
-            str | None, typer.Option(help="Recompute this stage and every later one.")
-        ] = None,
+        force: ForceOpt = None,
         max_frames: Annotated[
             int | None, typer.Option(help="Read at most this many frames.")
         ] = None,
@@ -390,9 +391,7 @@ def nightly(
         list[str] | None, typer.Option(help="Methods to (re)train (repeatable).")
     ] = None,
     deblur: DeblurOpt = "none",
-    force: Annotated[
-        str | None, typer.Option(help="Recompute this stage and every later one.")
-    ] = None,
+    force: ForceOpt = None,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     runner: RunnerOpt = "thread",
     dask_address: DaskAddressOpt = None,
