@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -269,7 +270,7 @@ def _runner_spec(runner: str, dask_address: str | None, dask_workers: int) -> An
     )
 
 
-def _pipeline_command(until: str | None) -> Any:
+def _pipeline_command(until: str | None) -> Callable[..., None]:
     """The `run` command, or with ``until`` the command that runs the pipeline up to that stage
     (the earlier stages only where their outputs are not current)."""
 
