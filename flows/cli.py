@@ -183,6 +183,14 @@ def ingest(
     _print_json(summary)
 
 
+def _set_value(raw: str) -> Any:
+    """A `--set` value: JSON where it parses (numbers, booleans, lists), else the text itself."""
+    try:
+        return json.loads(raw)
+    except json.JSONDecodeError:
+        return raw
+
+
 def _parse_sets(values: list[str] | None) -> dict[str, dict[str, Any]]:
     """``--set segment.min_segment_area_px=200`` -> {"segment": {"min_segment_area_px": 200}}."""
     out: dict[str, dict[str, Any]] = {"poses": {}, "segment": {}, "map": {}, "crops": {}}
@@ -193,11 +201,7 @@ def _parse_sets(values: list[str] | None) -> dict[str, dict[str, Any]]:
             raise typer.BadParameter(
                 f"{item!r}: expected STAGE.PARAM=VALUE with STAGE one of {', '.join(out)}"
             )
-        try:
-            value: Any = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        out[stage][name] = value
+        out[stage][name] = _set_value(raw)
     return out
 
 
@@ -219,15 +223,11 @@ def _parse_train_sets(values: list[str] | None) -> dict[str, Any]:
             raise typer.BadParameter(f"{item!r}: expected NAME=VALUE (a TrainConfig field)")
         if key in _TRAIN_OWN_OPTIONS:
             raise typer.BadParameter(f"{item!r}: {key} has its own option, --{key}")
-        try:
-            value: Any = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
         group, dot, name = key.partition(".")
         if dot:
-            out.setdefault(group, {})[name] = value
+            out.setdefault(group, {})[name] = _set_value(raw)
         else:
-            out[key] = value
+            out[key] = _set_value(raw)
     try:
         TrainConfig(**out)
     except ValidationError as err:

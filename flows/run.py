@@ -69,7 +69,7 @@ class _Run:
 
 
 #: The stages a flow can stop after (ingest and poses are the ``ingest`` flow).
-STEP_STAGES = ("deblur", "segment", "map", "crops")
+STEP_STAGES = PIPELINE_ORDER[PIPELINE_ORDER.index("deblur") :]
 
 
 def check_until(until: str | None, deblur: str) -> None:
