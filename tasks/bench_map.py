@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tasks.benchmark.ceilings import map_ceilings
 from tasks.benchmark.ground_truth import (
     LINK_TOLERANCE_VOXELS,
     WorldTruth,
@@ -30,6 +31,7 @@ from tasks.deblur.task import deblur_task, train_deblur_task
 from tasks.ingest.task import ingest_task
 from tasks.logs.fixtures import sevenscenes_to_log
 from tasks.logs.manifest import LogEntry
+from tasks.mapping.config import MapConfig
 from tasks.mapping.task import map_task
 from tasks.poses.task import poses_task
 from tasks.segment.task import segment_task
@@ -172,6 +174,11 @@ def bench_map_quality(
         near = match_map(truth, voxels, poses, seen, tolerance_voxels=LINK_TOLERANCE_VOXELS)
         labels = crop_label_accuracy(truth, crops, matched["object_of_instance"])
         near_labels = crop_label_accuracy(truth, crops, near["object_of_instance"])
+        segments = read_partition(
+            wh, "segments", {"env_id": "world", "log_id": "world", "deblur": deblur}
+        )
+        map_config = MapConfig.model_validate((params or {}).get("map", {}))
+        ceilings = map_ceilings(truth, frames, segments, seen, map_config)
     rule = CropConfig.model_validate((params or {}).get("crops", {}))
     views = crop_view_frames(
         truth, frames["stamp_ns"].to_pylist(), rule.min_side_px, rule.min_area_px
@@ -219,6 +226,7 @@ def bench_map_quality(
             "n_gt_objects": whole["n_objects"],
             "rule": "every object above 5 cm, against its whole surface (seen or not)",
         },
+        "ceilings": ceilings,
         "crops": {
             "n_crops": crops.num_rows,
             "n_frames": timing["frames"],
