@@ -3,8 +3,8 @@ world's true camera poses, and then with its object masks in place of segmentati
 
 The gap between the pipeline's map and the first says what pose error costs; between the first
 and the second, what segmentation costs; what the second still misses is the depth sensor and
-the voxel grid (noise of a few millimetres spreads a surface over the voxels beside it, which
-strict voxel equality counts against the map).
+the voxel grid (depth noise, millimetres near and centimetres far, spreads a surface over the
+voxels beside it, which strict voxel equality counts against the map).
 """
 
 from __future__ import annotations
