@@ -223,11 +223,12 @@ def _parse_train_sets(values: list[str] | None) -> dict[str, Any]:
             raise typer.BadParameter(f"{item!r}: expected NAME=VALUE (a TrainConfig field)")
         if key in _TRAIN_OWN_OPTIONS:
             raise typer.BadParameter(f"{item!r}: {key} has its own option, --{key}")
+        value = _set_value(raw)
         group, dot, name = key.partition(".")
         if dot:
-            out.setdefault(group, {})[name] = _set_value(raw)
+            out.setdefault(group, {})[name] = value
         else:
-            out[key] = _set_value(raw)
+            out[key] = value
     try:
         TrainConfig(**out)
     except ValidationError as err:

@@ -66,7 +66,7 @@ def test_the_ceilings_score_the_segments_given_on_true_poses(
     world: tuple[WorldTruth, pa.Table],
 ) -> None:
     truth, frames = world
-    seen = observed_samples(truth, *depth_by_gt_frame(truth, frames), 0.02)
+    seen = observed_samples(truth, *depth_by_gt_frame(truth, frames), MapConfig().voxel_size)
     masks = true_segments(truth, frames)
     same = map_ceilings(truth, frames, masks, seen, MapConfig())
     assert same["true_poses"] == same["true_poses_and_masks"]

@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
+from schemas.tables import validate
 from tasks.benchmark.ground_truth import (
     LINK_TOLERANCE_VOXELS,
     MASK_OFFSET,
@@ -23,6 +24,7 @@ from tasks.benchmark.ground_truth import (
 )
 from tasks.mapping.build import LogForMap, build_map
 from tasks.mapping.config import MapConfig
+from tasks.mapping.persist import map_tables
 from tasks.segment.labels_io import labels_to_png
 from tasks.transforms import matrix_to_pose7
 
@@ -64,21 +66,10 @@ def true_segments(truth: WorldTruth, frames: pa.Table) -> pa.Table:
 def fused_instance_voxels(
     frames: pa.Table, poses: pa.Table, segments: pa.Table, config: MapConfig
 ) -> pa.Table:
-    """The instance voxels build_map makes of these inputs, in the voxels table's columns that
-    the ground-truth matching reads."""
+    """The voxels table build_map makes of these inputs, as the map stage stores it (the
+    schema's float32 voxel size included, which the ground-truth matching voxelises with)."""
     m = build_map([LogForMap("ceiling", frames, poses, segments)], config)
-    ijk, ids = m.instance_voxels()
-    n = len(ids)
-    return pa.table(
-        {
-            "layer": pa.array(["instance"] * n, pa.string()),
-            "voxel_size": pa.array(np.full(n, config.voxel_size, np.float32)),
-            "ix": pa.array(ijk[:, 0]),
-            "iy": pa.array(ijk[:, 1]),
-            "iz": pa.array(ijk[:, 2]),
-            "instance_id": pa.array(ids),
-        }
-    )
+    return validate("voxels", map_tables(m, "ceiling", "ceiling", "")[0])
 
 
 def _scores(
