@@ -178,7 +178,7 @@ def bench_map_quality(
             wh, "segments", {"env_id": "world", "log_id": "world", "deblur": deblur}
         )
         map_config = MapConfig.model_validate((params or {}).get("map", {}))
-        ceilings = map_ceilings(truth, frames, segments, seen, map_config)
+        ceilings = map_ceilings(truth, frames, poses, segments, seen, map_config)
     rule = CropConfig.model_validate((params or {}).get("crops", {}))
     views = crop_view_frames(
         truth, frames["stamp_ns"].to_pylist(), rule.min_side_px, rule.min_area_px

@@ -11,12 +11,12 @@ import cv2
 import numpy as np
 
 from tasks.benchmark.ground_truth import (
-    MASK_OFFSET,
     WorldTruth,
     crop_view_frames,
     observed_samples,
     recall_by_crop_views,
 )
+from tasks.world.ground_truth import MASK_OFFSET
 
 W, H, F = 64, 48, 60.0
 K = (F, F, W / 2, H / 2)

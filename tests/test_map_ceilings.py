@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 import pytest
+from numpy.typing import NDArray
 
 from tasks.benchmark.ceilings import (
     fused_instance_voxels,
     map_ceilings,
+    shifted_truth_iou,
     true_poses,
     true_segments,
 )
@@ -32,6 +34,12 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> tuple[WorldTruth, pa.Tabl
     return WorldTruth(out), frames
 
 
+@pytest.fixture(scope="module")
+def seen(world: tuple[WorldTruth, pa.Table]) -> dict[int, NDArray[np.bool_]]:
+    truth, frames = world
+    return observed_samples(truth, *depth_by_gt_frame(truth, frames), MapConfig().voxel_size)
+
+
 def test_true_poses_and_masks_are_the_worlds(world: tuple[WorldTruth, pa.Table]) -> None:
     truth, frames = world
     poses = true_poses(truth, frames)
@@ -44,7 +52,7 @@ def test_true_poses_and_masks_are_the_worlds(world: tuple[WorldTruth, pa.Table])
 
 
 def test_fed_the_worlds_masks_and_poses_the_map_makes_one_instance_per_object(
-    world: tuple[WorldTruth, pa.Table],
+    world: tuple[WorldTruth, pa.Table], seen: dict[int, NDArray[np.bool_]]
 ) -> None:
     """Association across frames keeps one id per object (every instance is a distinct object);
     strict voxel equality still scores the map well under matching within a voxel, as depth
@@ -53,7 +61,6 @@ def test_fed_the_worlds_masks_and_poses_the_map_makes_one_instance_per_object(
     poses = true_poses(truth, frames)
     config = MapConfig(min_observations=1)
     voxels = fused_instance_voxels(frames, poses, true_segments(truth, frames), config)
-    seen = observed_samples(truth, *depth_by_gt_frame(truth, frames), config.voxel_size)
     strict = match_map(truth, voxels, poses, seen)
     near = match_map(truth, voxels, poses, seen, tolerance_voxels=1)
     assert strict["n_instances"] >= 5
@@ -62,17 +69,43 @@ def test_fed_the_worlds_masks_and_poses_the_map_makes_one_instance_per_object(
     assert near["mean_iou"] > strict["mean_iou"] + 0.2
 
 
-def test_the_ceilings_score_the_segments_given_on_true_poses(
-    world: tuple[WorldTruth, pa.Table],
+def _jittered(poses: pa.Table, sigma_m: float) -> pa.Table:
+    """The poses with a random position error of each frame's own (seeded)."""
+    rng = np.random.default_rng(0)
+    for axis in ("x", "y", "z"):
+        values = poses[axis].to_numpy() + rng.normal(0.0, sigma_m, poses.num_rows)
+        poses = poses.set_column(
+            poses.schema.get_field_index(axis), axis, pa.array(values, pa.float64())
+        )
+    return poses
+
+
+def test_the_ceilings_score_the_segments_and_poses_given(
+    world: tuple[WorldTruth, pa.Table], seen: dict[int, NDArray[np.bool_]]
 ) -> None:
     truth, frames = world
-    seen = observed_samples(truth, *depth_by_gt_frame(truth, frames), MapConfig().voxel_size)
+    exact = true_poses(truth, frames)
     masks = true_segments(truth, frames)
-    same = map_ceilings(truth, frames, masks, seen, MapConfig())
-    assert same["true_poses"] == same["true_poses_and_masks"]
-    empty = pa.table(
-        {"frame_idx": masks["frame_idx"], "labels_png": [b""] * masks.num_rows}
-    ).filter(pa.array([False] * masks.num_rows))
-    none = map_ceilings(truth, frames, empty, seen, MapConfig())
+    same = map_ceilings(truth, frames, exact, masks, seen, MapConfig())
+    assert same["true_poses"] == same["true_masks"] == same["true_poses_and_masks"]
+
+    jittered = map_ceilings(truth, frames, _jittered(exact, 0.01), masks, seen, MapConfig())
+    assert jittered["true_poses"] == same["true_poses"]
+    assert jittered["true_poses_and_masks"] == same["true_poses_and_masks"]
+    fused, exact_iou = jittered["true_masks"]["strict"], same["true_masks"]["strict"]
+    assert fused["mean_iou"] < exact_iou["mean_iou"] - 0.05
+
+    empty = masks.filter(pa.array([False] * masks.num_rows))
+    none = map_ceilings(truth, frames, exact, empty, seen, MapConfig())
     assert none["true_poses"]["n_map_instances"] == 0
-    assert none["true_poses_and_masks"]["n_map_instances"] > 0
+    assert none["true_masks"]["n_map_instances"] > 0
+
+
+def test_strict_voxel_iou_falls_with_a_rigid_shift_of_the_truth(
+    world: tuple[WorldTruth, pa.Table],
+) -> None:
+    truth, _ = world
+    iou = shifted_truth_iou(truth, MapConfig().voxel_size, shifts_mm=(0, 2, 10, 40))
+    assert iou["0mm"] == 1.0
+    assert 1.0 > iou["2mm"] > iou["10mm"] > iou["40mm"]
+    assert iou["40mm"] < 0.3  # two voxels away: only surfaces running along the shift overlap

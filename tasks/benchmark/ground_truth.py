@@ -18,8 +18,8 @@ from tasks.crops.boxes import boxes_from_mask
 from tasks.frame_codec import decode_depth_m
 from tasks.mapping.evaluate import match_instances
 from tasks.transforms import umeyama_se3
+from tasks.world.ground_truth import MASK_OFFSET
 
-MASK_OFFSET = 1  # gt mask value = object id + 1; 0 is background
 OBJECT_MIN_EXTENT_M = 0.05
 #: Which instance is which object (photo links in benchmark mode, crop labels): surfaces may
 #: agree to within a voxel, since estimated poses and depth noise put a map's surface up to a
