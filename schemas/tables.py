@@ -79,7 +79,7 @@ _SPECS = [
     ),
     TableSpec(
         "scans",
-        1,
+        2,
         pa.schema(
             [
                 ROBOT,
@@ -91,6 +91,8 @@ _SPECS = [
                 _f("n_points", pa.int32()),
                 _f("points", pa.binary()),  # float32 little-endian x, y, z triples, metres
                 _f("t_camera_sensor", pa.list_(pa.float64(), 16), nullable=True),  # row-major 4x4
+                # the sensor in the log's odometry frame at the scan's stamp: x y z qx qy qz qw
+                _f("odom_pose", pa.list_(pa.float64(), 7), nullable=True),
                 FP,
             ]
         ),

@@ -120,7 +120,7 @@ def test_odometry_composed_with_static_camera_tf(odom_bag: Path) -> None:
         assert np.abs(pose7_to_matrix(pose) - want).max() < 1e-6
 
 
-def test_scans_carry_points_and_the_static_camera_lidar_transform(odom_bag: Path) -> None:
+def test_scans_carry_points_the_static_camera_lidar_transform_and_odometry(odom_bag: Path) -> None:
     clouds = [pointcloud_xyz(m)[::50] for m in _embag_clouds()]
     scans = ingest_log(odom_bag, META, IngestOptions(), "fp").scans
     assert scans.num_rows == 11
@@ -132,6 +132,10 @@ def test_scans_carry_points_and_the_static_camera_lidar_transform(odom_bag: Path
         xyz = np.frombuffer(points, dtype="<f4").reshape(-1, 3)
         assert n == len(xyz) and np.array_equal(xyz, clouds[i % len(clouds)])
         assert np.allclose(np.reshape(t, (4, 4)), CAMERA_T_LIDAR, atol=1e-12)
+    for stamp, pose in zip(scans["stamp_ns"].to_pylist(), scans["odom_pose"].to_pylist(),
+                           strict=True):
+        want = _base_pose((stamp - T0) * 1e-9) @ BASE_T_CAMERA @ CAMERA_T_LIDAR
+        assert np.abs(pose7_to_matrix(pose) - want).max() < 1e-9  # odometry at the scan's stamp
 
 
 def test_max_frames_limits_scans_to_the_frames_time_span(odom_bag: Path) -> None:
@@ -143,6 +147,7 @@ def test_max_frames_limits_scans_to_the_frames_time_span(odom_bag: Path) -> None
 def test_camera_frame_outside_the_tree_gives_null_poses(odom_bag: Path) -> None:
     result = ingest_log(odom_bag, META, IngestOptions(camera_frame="elsewhere"), "fp")
     assert result.frames["odom_pose"].null_count == 30
+    assert result.scans["odom_pose"].null_count == result.scans.num_rows
     assert result.report.skipped == {"no_pose_camera_frame_not_in_tf_tree": 30}
     assert result.report.pose_source is None
 

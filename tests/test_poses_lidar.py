@@ -11,7 +11,8 @@ import pytest
 import schemas
 from tasks.o3d import o3d
 from tasks.poses import PoseConfig, PoseError, estimate_poses, evaluate_ate
-from tasks.poses.kiss_icp_lidar import lidar_trajectory
+from tasks.poses.kiss_icp_lidar import lidar_trajectory, odometry_motion
+from tasks.transforms import matrix_to_pose7
 from tests.conftest import require_data
 
 SCAN_HZ, FRAME_HZ, N_SCANS = 10, 30, 60
@@ -68,7 +69,8 @@ def synthetic_log() -> tuple[pa.Table, pa.Table, np.ndarray]:
         "robot_id": ["sim"] * n, "env_id": ["room"] * n, "log_id": ["arc"] * n,
         "scan_idx": list(range(n)), "stamp_ns": stamps, "sensor_frame": ["lidar"] * n,
         "n_points": [len(c) for c in clouds], "points": [c.tobytes() for c in clouds],
-        "t_camera_sensor": [CAMERA_T_LIDAR.ravel().tolist()] * n, "fingerprint": ["s"] * n,
+        "t_camera_sensor": [CAMERA_T_LIDAR.ravel().tolist()] * n, "odom_pose": [None] * n,
+        "fingerprint": ["s"] * n,
     })
     frame_ns = list(range(0, stamps[-1] + 1, 1_000_000_000 // FRAME_HZ))
     m = len(frame_ns)
@@ -117,6 +119,61 @@ def test_lidar_needs_extrinsic_and_covering_scans(
         estimate_poses(frames, no_extrinsic, PoseConfig(), "fp")
     with pytest.raises(PoseError, match="outside the LiDAR scans"):
         estimate_poses(frames, scans.slice(0, 20), PoseConfig(), "fp")
+
+
+def _yaw_pose(yaw: float, position: tuple[float, float, float]) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
+    pose[:3, 3] = position
+    return pose
+
+
+def spin_scans(rate: float, odometry_yaw_scale: float) -> tuple[pa.Table, np.ndarray]:
+    """A LiDAR standing still for 2 s, spinning on the spot at ``rate`` rad/s for 1 s and still
+    again (10 Hz scans), with odometry that over-reads the rotation by the scale given."""
+    scene, dirs, rng = room_scene(), scan_directions(), np.random.default_rng(1)
+    stamps = [i * 100_000_000 for i in range(45)]
+    truth, clouds, odom = [], [], []
+    for ns in stamps:
+        yaw = rate * min(max(ns * 1e-9 - 2.0, 0.0), 1.0)
+        pose = _yaw_pose(yaw, (0.6, 0.3, 1.1))
+        rays = np.hstack([np.tile(pose[:3, 3], (len(dirs), 1)), dirs @ pose[:3, :3].T])
+        hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
+        ok = np.isfinite(hit)
+        clouds.append((dirs[ok] * (hit[ok] + rng.normal(0, 0.01, ok.sum()))[:, None]).astype("<f4"))
+        truth.append(pose)
+        odom.append(list(matrix_to_pose7(_yaw_pose(yaw * odometry_yaw_scale, (2.0, -1.0, 0.0)))))
+    scans = pa.table(
+        {"stamp_ns": stamps, "points": [c.tobytes() for c in clouds], "odom_pose": odom}
+    )
+    return scans, np.stack(truth)
+
+
+def test_odometry_motion_is_each_scans_step_where_both_have_odometry() -> None:
+    poses = [_yaw_pose(0.1 * i, (0.2 * i, 0.0, 0.0)) for i in range(4)]
+    rows = [list(matrix_to_pose7(p)) for p in poses]
+    rows[2] = None
+    motion = odometry_motion(pa.table({"odom_pose": pa.array(rows, pa.list_(pa.float64(), 7))}))
+    assert motion[0] is None and motion[2] is None and motion[3] is None
+    assert motion[1] is not None
+    np.testing.assert_allclose(motion[1], np.linalg.inv(poses[0]) @ poses[1], atol=1e-12)
+    assert odometry_motion(pa.table({"stamp_ns": [0, 1]})) == [None, None]
+
+
+def test_odometry_carries_kiss_icp_through_a_sudden_spin() -> None:
+    """29 degrees a scan from a standstill: the constant-velocity start is that far off and
+    KISS-ICP loses the track; started from odometry 3 % off in rotation it keeps it."""
+    scans, truth = spin_scans(rate=5.0, odometry_yaw_scale=1.03)
+    relative = np.linalg.inv(truth[0]) @ truth
+    for prior in (False, True):
+        _, poses, failed = lidar_trajectory(scans, PoseConfig(lidar_odometry_prior=prior))
+        error = np.linalg.inv(relative) @ poses
+        yaw_deg = np.degrees(np.abs(np.arctan2(error[:, 1, 0], error[:, 0, 0])))
+        if prior:
+            assert failed == 0 and yaw_deg.max() < 0.5
+            assert np.linalg.norm(error[:, :3, 3], axis=1).max() < 0.03
+        else:
+            assert yaw_deg.max() > 10.0
 
 
 def test_kiss_icp_on_real_kitti_scans() -> None:

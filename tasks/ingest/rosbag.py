@@ -250,14 +250,17 @@ def _world_frame(tf: TfBuffer, camera: str, options: IngestOptions, log: Path) -
     return tf.root(camera)
 
 
-def _scan_rows(index: LogIndex, camera: str, last_ns: int | None, tol: int) -> list[ScanRow]:
+def _scan_rows(
+    index: LogIndex, camera: str, world: str | None, last_ns: int | None, tol: int
+) -> list[ScanRow]:
     rows: list[ScanRow] = []
     for stamp, frame, xyz in sorted(index.scans, key=lambda s: s[0]):
         if last_ns is not None and stamp > last_ns + tol:
             break
         found = index.tf.lookup(camera, frame, stamp, tol, static_only=True)
+        odom = None if world is None else _pose(index.tf, world, frame, stamp, tol, False)[0]
         rows.append(ScanRow(len(rows), stamp, frame, len(xyz), xyz.astype("<f4").tobytes(),
-                            None if found is None else found[0].reshape(-1).tolist()))
+                            None if found is None else found[0].reshape(-1).tolist(), odom))
     return rows
 
 
@@ -302,7 +305,7 @@ def ingest_bag(path: Path, kind: str, options: IngestOptions, progress: bool) ->
     if world is None and index.tf.edges:
         skipped["no_pose_camera_frame_not_in_tf_tree"] = len(rows)
     last_ns = rows[-1].stamp_ns if rows and options.max_frames is not None else None
-    scans = _scan_rows(index, camera, last_ns, options.odom_tolerance_ns)
+    scans = _scan_rows(index, camera, world, last_ns, options.odom_tolerance_ns)
     skipped.update(health.skipped())
     return Ingested(
         rows=rows, scans=scans, topics=topics.as_dict(), n_rgb=len(index.rgb),

@@ -38,6 +38,7 @@ class ScanRow:
     n_points: int
     points: bytes  # float32 little-endian xyz
     t_camera_sensor: list[float] | None
+    odom_pose: Pose7 | None
 
 
 def _keys(meta: LogMeta, n: int, fingerprint: str) -> dict[str, list[Any]]:
@@ -92,6 +93,7 @@ def scans_table(rows: list[ScanRow], meta: LogMeta, fingerprint: str) -> pa.Tabl
         "n_points": [r.n_points for r in rows],
         "points": [r.points for r in rows],
         "t_camera_sensor": [r.t_camera_sensor for r in rows],
+        "odom_pose": [list(r.odom_pose) if r.odom_pose is not None else None for r in rows],
         **_keys(meta, len(rows), fingerprint),
     }
     table = pa.table({f.name: pa.array(cols[f.name], type=f.type) for f in schema})

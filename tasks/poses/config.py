@@ -96,6 +96,12 @@ class PoseConfig(BaseModel):
         description="Frames this far before the first or after the last scan take that scan's "
         "pose; frames further out are an error.",
     )
+    lidar_odometry_prior: bool = Field(
+        default=True,
+        description="KISS-ICP on LiDAR starts each scan's registration from the motion the "
+        "log's odometry measured since the scan before (where both have an odometry pose), "
+        "instead of its constant-velocity prediction.",
+    )
     kiss_fixed_threshold_m: float | None = Field(
         default=None, gt=0,
         description="KISS-ICP correspondence threshold; None uses its adaptive threshold.",
