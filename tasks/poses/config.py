@@ -97,10 +97,11 @@ class PoseConfig(BaseModel):
         "pose; frames further out are an error.",
     )
     lidar_odometry_prior: bool = Field(
-        default=True,
+        default=False,
         description="KISS-ICP on LiDAR starts each scan's registration from the motion the "
         "log's odometry measured since the scan before (where both have an odometry pose), "
-        "instead of its constant-velocity prediction.",
+        "instead of its constant-velocity prediction. Better poses and maps on the demo worlds, "
+        "off by default because the demo's retrieval did not follow (see README, Poses).",
     )
     kiss_fixed_threshold_m: float | None = Field(
         default=None, gt=0,
