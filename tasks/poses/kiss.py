@@ -34,8 +34,9 @@ def make_kiss_icp(
 def register_checked(kiss: KissICP, points: F64, max_step_m: float) -> bool:
     """One KISS-ICP step (its own ``register_frame``, minus de-skew) that refuses implausible jumps.
 
-    A refused step keeps the constant-velocity prediction and leaves the local map untouched,
-    which ``register_frame`` cannot: it adds the scan before one could look at the result.
+    A refused step keeps the prediction (``last_pose @ last_delta``: constant velocity, or the
+    odometry step a caller put in ``last_delta``) and leaves the local map untouched, which
+    ``register_frame`` cannot: it adds the scan before one could look at the result.
     """
     guess = kiss.last_pose @ kiss.last_delta
     frame = kiss.preprocessor.preprocess(points, np.zeros(0), kiss.last_delta)
