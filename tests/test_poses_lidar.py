@@ -34,14 +34,17 @@ def room_scene() -> o3d.t.geometry.RaycastingScene:
     return scene
 
 
+def _yaw_pose(yaw: float, position: tuple[float, float, float]) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
+    pose[:3, 3] = position
+    return pose
+
+
 def world_t_lidar(t: float) -> np.ndarray:
     """An arc through the room at 1.1 m height, yaw following the direction of travel."""
     a = 0.35 * t
-    pose = np.eye(4)
-    yaw = a + np.pi / 2
-    pose[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
-    pose[:3, 3] = (1.8 * np.cos(a) - 0.5, 1.2 * np.sin(a) - 0.5, 1.1)
-    return pose
+    return _yaw_pose(a + np.pi / 2, (1.8 * np.cos(a) - 0.5, 1.2 * np.sin(a) - 0.5, 1.1))
 
 
 def scan_directions() -> np.ndarray:
@@ -52,18 +55,25 @@ def scan_directions() -> np.ndarray:
     return rays.reshape(-1, 3)
 
 
+def scan(
+    scene: o3d.t.geometry.RaycastingScene, dirs: np.ndarray, world_t_sensor: np.ndarray,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """The points (sensor frame, float32) the beams ``dirs`` hit from this pose, with 1 cm of
+    range noise."""
+    origin = np.tile(world_t_sensor[:3, 3], (len(dirs), 1))
+    rays = np.hstack([origin, dirs @ world_t_sensor[:3, :3].T])
+    hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
+    ok = np.isfinite(hit)
+    ranges = hit[ok] + rng.normal(0, 0.01, ok.sum())
+    return (dirs[ok] * ranges[:, None]).astype("<f4")
+
+
 def synthetic_log() -> tuple[pa.Table, pa.Table, np.ndarray]:
     """(frames without images, scans, true camera-to-world poses at the frame stamps)."""
     scene, dirs, rng = room_scene(), scan_directions(), np.random.default_rng(0)
     stamps = [i * 1_000_000_000 // SCAN_HZ for i in range(N_SCANS)]
-    clouds = []
-    for ns in stamps:
-        pose = world_t_lidar(ns * 1e-9)
-        rays = np.hstack([np.tile(pose[:3, 3], (len(dirs), 1)), dirs @ pose[:3, :3].T])
-        hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
-        ok = np.isfinite(hit)
-        ranges = hit[ok] + rng.normal(0, 0.01, ok.sum())
-        clouds.append((dirs[ok] * ranges[:, None]).astype("<f4"))
+    clouds = [scan(scene, dirs, world_t_lidar(ns * 1e-9), rng) for ns in stamps]
     n = len(stamps)
     scans = pa.table({
         "robot_id": ["sim"] * n, "env_id": ["room"] * n, "log_id": ["arc"] * n,
@@ -121,13 +131,6 @@ def test_lidar_needs_extrinsic_and_covering_scans(
         estimate_poses(frames, scans.slice(0, 20), PoseConfig(), "fp")
 
 
-def _yaw_pose(yaw: float, position: tuple[float, float, float]) -> np.ndarray:
-    pose = np.eye(4)
-    pose[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
-    pose[:3, 3] = position
-    return pose
-
-
 def spin_scans(rate: float, odometry_yaw_scale: float) -> tuple[pa.Table, np.ndarray]:
     """A LiDAR standing still for 2 s, spinning on the spot at ``rate`` rad/s for 1 s and still
     again (10 Hz scans), with odometry that over-reads the rotation by the scale given."""
@@ -137,10 +140,7 @@ def spin_scans(rate: float, odometry_yaw_scale: float) -> tuple[pa.Table, np.nda
     for ns in stamps:
         yaw = rate * min(max(ns * 1e-9 - 2.0, 0.0), 1.0)
         pose = _yaw_pose(yaw, (0.6, 0.3, 1.1))
-        rays = np.hstack([np.tile(pose[:3, 3], (len(dirs), 1)), dirs @ pose[:3, :3].T])
-        hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
-        ok = np.isfinite(hit)
-        clouds.append((dirs[ok] * (hit[ok] + rng.normal(0, 0.01, ok.sum()))[:, None]).astype("<f4"))
+        clouds.append(scan(scene, dirs, pose, rng))
         truth.append(pose)
         odom.append(list(matrix_to_pose7(_yaw_pose(yaw * odometry_yaw_scale, (2.0, -1.0, 0.0)))))
     scans = pa.table(
