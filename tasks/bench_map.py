@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tasks.benchmark.ceilings import map_ceilings
+from tasks.benchmark.ceilings import fused_instance_voxels, map_ceilings, true_segments
 from tasks.benchmark.ground_truth import (
     LINK_TOLERANCE_VOXELS,
     WorldTruth,
@@ -25,6 +25,7 @@ from tasks.benchmark.ground_truth import (
     recall_by_crop_views,
     voxel_size,
 )
+from tasks.benchmark.map_geometry import score_on_map_geometry
 from tasks.crops.log import CropConfig
 from tasks.crops.task import crops_task
 from tasks.deblur.task import deblur_task, train_deblur_task
@@ -178,7 +179,12 @@ def bench_map_quality(
             wh, "segments", {"env_id": "world", "log_id": "world", "deblur": deblur}
         )
         map_config = MapConfig.model_validate((params or {}).get("map", {}))
-        ceilings = map_ceilings(truth, frames, poses, segments, seen, map_config)
+        masks_on_poses = fused_instance_voxels(
+            frames, poses, true_segments(truth, frames), map_config
+        )
+        ceilings = map_ceilings(truth, frames, poses, segments, seen, map_config, masks_on_poses)
+        geometry = score_on_map_geometry(truth, voxels, masks_on_poses, poses, seen)
+        geometry_labels = crop_label_accuracy(truth, crops, geometry.pop("object_of_instance"))
     rule = CropConfig.model_validate((params or {}).get("crops", {}))
     views = crop_view_frames(
         truth, frames["stamp_ns"].to_pylist(), rule.min_side_px, rule.min_area_px
@@ -220,6 +226,15 @@ def bench_map_quality(
             "rule": f"the objects of 'instances' recall split into those that >= "
             f"{SHOWN_MIN_FRAMES} frames show at crop size (their ground-truth mask's box passes "
             "the crop size rule) and the rest",
+        },
+        "instances_on_map_geometry": geometry
+        | {
+            "label_accuracy": geometry_labels["accuracy"],
+            "rule": "the map's instance labels on its own geometry: against the world's object "
+            "masks fused by the map stage (these parameters) on the same poses, each of that "
+            "map's instances standing for the object whose seen surface holds most of its "
+            "voxels; one-to-one voxel IoU matching over objects above 5 cm there; "
+            "label_accuracy as crops.label_accuracy with this matching",
         },
         "instances_whole_surface": {k: whole[k] for k in ("precision", "recall", "mean_iou")}
         | {

@@ -122,19 +122,19 @@ def map_ceilings(
     segments: pa.Table,
     seen: dict[int, NDArray[np.bool_]],
     config: MapConfig,
+    masks_on_poses: pa.Table,
 ) -> dict[str, Any]:
     """Instance precision / recall / IoU (as bench map scores the pipeline's map) of the map
     fused from the pipeline's segments on true poses, from true masks on the pipeline's
-    ``poses``, and from true masks on true poses."""
+    ``poses`` (``masks_on_poses``: fused_instance_voxels of true_segments on them, which the
+    caller also grades the map's labels against), and from true masks on true poses."""
     exact = true_poses(truth, frames)
     masks = true_segments(truth, frames)
     return {
         "true_poses": _scores(
             truth, fused_instance_voxels(frames, exact, segments, config), exact, seen
         ),
-        "true_masks": _scores(
-            truth, fused_instance_voxels(frames, poses, masks, config), poses, seen
-        ),
+        "true_masks": _scores(truth, masks_on_poses, poses, seen),
         "true_poses_and_masks": _scores(
             truth, fused_instance_voxels(frames, exact, masks, config), exact, seen
         ),
