@@ -7,12 +7,11 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
 from schemas.tables import get_spec
-from tasks.frame_codec import decode_rgb
+from tasks.frame_codec import DecodedImages
 from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.store import read_table, table_files
 
@@ -103,8 +102,8 @@ class EnvData:
             "links": json.dumps(self.links, sort_keys=True),
         }
 
-    def crop_images(self) -> list[np.ndarray]:
-        return [decode_rgb(b) for b in self.crops["jpeg"].to_pylist()]
+    def crop_images(self) -> DecodedImages:
+        return DecodedImages(self.crops["jpeg"].to_pylist())
 
     def photo_split(self, split: str, shots: int | None = None) -> pa.Table:
         """Photos of one split; with ``shots`` the first n per object in file-name order."""

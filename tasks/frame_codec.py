@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, overload
 
 import cv2
 import numpy as np
@@ -36,6 +36,28 @@ def decode_rgb(data: bytes, reduce: int = 1) -> U8:
     if bgr is None:
         raise ValueError("undecodable colour image")
     return np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), dtype=np.uint8)
+
+
+class DecodedImages(Sequence[U8]):
+    """Encoded images decoded when read: a home's 740 phone photos at 1280 x 960 take 2.7 GB
+    decoded, so the stages that embed them take one batch at a time (``images[i:j]``)."""
+
+    def __init__(self, blobs: Sequence[bytes]) -> None:
+        self._blobs = blobs
+
+    def __len__(self) -> int:
+        return len(self._blobs)
+
+    @overload
+    def __getitem__(self, index: int) -> U8: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> list[U8]: ...
+
+    def __getitem__(self, index: int | slice) -> U8 | list[U8]:
+        if isinstance(index, slice):
+            return [decode_rgb(b) for b in self._blobs[index]]
+        return decode_rgb(self._blobs[index])
 
 
 def encode_rgb_png(rgb: U8) -> bytes:

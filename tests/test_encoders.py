@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -15,9 +16,10 @@ from tasks.encoders import CheckpointError, build_encoder, embed_images, embed_p
 from tasks.encoders.build import lite0_weights_path
 from tasks.encoders.checkpoints import load_strict, read_state_dict, split_checkpoint
 from tasks.encoders.efficientnet_lite import EfficientNetLite0
-from tasks.encoders.embed import centre_square
+from tasks.encoders.embed import PHOTO_CHUNK, centre_square
 from tasks.encoders.framing import CLOSE_UP_MARGIN, frame_photos
 from tasks.encoders.resnet import ResNet
+from tasks.frame_codec import DecodedImages, encode_rgb_png
 from tasks.train import heads
 
 
@@ -135,6 +137,46 @@ def test_a_photo_the_object_fills_is_judged_a_close_up_and_embedded_whole() -> N
     np.testing.assert_allclose(chosen[1], embed_photos(other, [photo], size=96)[0], atol=1e-5)
     with pytest.raises(ValueError, match="marks 1 photos, not 2"):
         embed_photos(other, [obj, photo], size=96, close_up=np.array([True]))
+
+
+class _CountedBlobs(Sequence[bytes]):
+    """Encoded images that record which rows each read asked for."""
+
+    def __init__(self, blobs: list[bytes]) -> None:
+        self.blobs = blobs
+        self.reads: list[range] = []
+
+    def __len__(self) -> int:
+        return len(self.blobs)
+
+    def __getitem__(self, index: int | slice) -> Any:
+        rows = range(len(self.blobs))[index]
+        self.reads.append(rows if isinstance(rows, range) else range(rows, rows + 1))
+        return self.blobs[index]
+
+
+def test_encoded_photos_are_decoded_once_a_chunk_at_a_time_and_embed_as_decoded_ones() -> None:
+    photos = _random_images(PHOTO_CHUNK + 9, seed=3)
+    blobs = _CountedBlobs([encode_rgb_png(p) for p in photos])  # lossless: the same pixels
+    close_up = np.zeros(len(photos), dtype=bool)
+    close_up[[2, PHOTO_CHUNK + 4]] = True
+    encoder = build_encoder("efficientnet_lite0")
+    lazy = embed_photos(encoder, DecodedImages(blobs), size=64, close_up=close_up)
+    np.testing.assert_allclose(lazy, embed_photos(encoder, photos, size=64, close_up=close_up),
+                               atol=1e-6)
+    assert max(len(r) for r in blobs.reads) <= PHOTO_CHUNK
+    assert sorted(i for r in blobs.reads for i in r) == list(range(len(photos)))
+    np.testing.assert_allclose(lazy[PHOTO_CHUNK + 4],
+                               embed_images(encoder, [photos[PHOTO_CHUNK + 4]], size=64)[0],
+                               atol=1e-6)
+
+    blobs.reads.clear()
+    crops = embed_images(encoder, photos[:5], size=64)
+    framed = frame_photos(DecodedImages(blobs), crops, encoder, size=64)
+    assert sorted(i for r in blobs.reads for i in r) == list(range(len(photos)))
+    decoded = frame_photos(photos, crops, encoder, size=64)
+    np.testing.assert_allclose(framed.vectors, decoded.vectors, atol=1e-6)
+    assert DecodedImages(blobs)[-1].shape == photos[-1].shape
 
 
 def test_preprocess_geometry_and_range() -> None:

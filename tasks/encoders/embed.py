@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -16,13 +18,15 @@ from tasks.torch_runtime import device as default_device
 
 def embed_images(
     encoder: Encoder,
-    images: list[Image],
+    images: Sequence[Image],
     size: int = 224,
     batch_size: int = 64,
     device: torch.device | None = None,
     progress: bool = False,
 ) -> NDArray[np.float32]:
-    """N x D float32, unit rows; eval-time preprocessing (short side, centre crop) at `size`."""
+    """N x D float32, unit rows; eval-time preprocessing (short side, centre crop) at `size`.
+    ``images`` is read one batch at a time (``images[i:j]``), so a DecodedImages decodes only
+    that batch."""
     target = device or default_device()
     encoder = encoder.to(target).eval()
     encoder.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
@@ -32,7 +36,7 @@ def embed_images(
     fast = target.type == "cuda" or (target.type == "cpu" and cpu_has_amx())
     with torch.inference_mode(), torch.autocast(target.type, enabled=fast):
         for start in tqdm(starts, desc="embed", disable=not progress):
-            batch = preprocess(images[start : start + batch_size], size, train=False)
+            batch = preprocess(list(images[start : start + batch_size]), size, train=False)
             batch = batch.to(target).contiguous(memory_format=torch.channels_last)
             feats = F.normalize(encoder(batch).float(), dim=1)
             out[start : start + len(batch)] = feats.cpu().numpy()
@@ -56,9 +60,14 @@ def photo_view(photo: Image, fraction: float) -> Image:
     return photo if fraction == 1.0 else centre_square(photo, fraction)
 
 
+#: Photos decoded and embedded together: one batch of embed_images per view (its batch size, so
+#: the batches are those of embedding every photo's view at once).
+PHOTO_CHUNK = 64
+
+
 def embed_photos(
     encoder: Encoder,
-    photos: list[Image],
+    photos: Sequence[Image],
     size: int = 224,
     scales: tuple[float, ...] = PHOTO_SCALES,
     close_up: NDArray[np.bool_] | None = None,
@@ -73,17 +82,36 @@ def embed_photos(
     at least 40 cm, 67 degrees across the long side) an object of 10 cm or more spans a quarter
     to 0.6 of the short side, which the default squares (1/sqrt(2) apart, as in CNN image
     retrieval's multi-scale sets) bracket; the whole photo, mostly room, is left out unless the
-    object fills it."""
+    object fills it. Photos are read PHOTO_CHUNK at a time (see embed_images)."""
+    if close_up is not None and len(close_up) != len(photos):
+        raise ValueError(f"close_up marks {len(close_up)} photos, not {len(photos)}")
+    out = np.empty((len(photos), encoder.feature_dim), dtype=np.float32)
+    with tqdm(total=len(photos), desc="embed photos", unit="photo", disable=not progress) as bar:
+        for start in range(0, len(photos), PHOTO_CHUNK):
+            chunk = list(photos[start : start + PHOTO_CHUNK])
+            out[start : start + len(chunk)] = _embed_chunk(
+                encoder, chunk, size, scales,
+                None if close_up is None else close_up[start : start + len(chunk)], device,
+            )
+            bar.update(len(chunk))
+    return out
+
+
+def _embed_chunk(
+    encoder: Encoder,
+    photos: list[Image],
+    size: int,
+    scales: tuple[float, ...],
+    close_up: NDArray[np.bool_] | None,
+    device: torch.device | None,
+) -> NDArray[np.float32]:
     total = np.zeros((len(photos), encoder.feature_dim), dtype=np.float32)
     for fraction in scales:
         views = [photo_view(p, fraction) for p in photos]
-        total += embed_images(encoder, views, size=size, device=device, progress=progress)
-    norms = np.linalg.norm(total, axis=1, keepdims=True)
-    out = np.asarray(total / np.maximum(norms, 1e-12), dtype=np.float32)
-    if close_up is not None and len(close_up) != len(photos):
-        raise ValueError(f"close_up marks {len(close_up)} photos, not {len(photos)}")
-    if close_up is not None and close_up.any():
-        idx = np.flatnonzero(close_up)
-        whole = [photos[i] for i in idx]
-        out[idx] = embed_images(encoder, whole, size=size, device=device, progress=progress)
-    return out
+        total += embed_images(encoder, views, size=size, device=device)
+    vecs = np.asarray(total / np.maximum(np.linalg.norm(total, axis=1, keepdims=True), 1e-12),
+                      dtype=np.float32)
+    idx = np.flatnonzero(close_up) if close_up is not None else np.empty(0, np.int64)
+    if idx.size:
+        vecs[idx] = embed_images(encoder, [photos[i] for i in idx], size=size, device=device)
+    return vecs

@@ -11,14 +11,16 @@ the margin below, 12 of them one cup's whose whole frame best matched the bottle
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from tqdm import tqdm
 
 from tasks.encoders.base import Encoder
 from tasks.encoders.build import build_encoder
-from tasks.encoders.embed import PHOTO_SCALES, embed_images, embed_photos
+from tasks.encoders.embed import PHOTO_CHUNK, PHOTO_SCALES, embed_images, embed_photos
 from tasks.encoders.preprocess import Image
 from tasks.encoders.versions import PRETRAINED_SIZE
 
@@ -48,7 +50,7 @@ def reference_encoder() -> Encoder:
 
 
 def frame_photos(
-    photos: list[Image],
+    photos: Sequence[Image],
     crops: F32,
     encoder: Encoder | None = None,
     size: int = PRETRAINED_SIZE,
@@ -58,8 +60,15 @@ def frame_photos(
     """Judge each photo against `crops`, the embeddings by the same encoder (default: the
     reference) of the crops the photos will be matched against."""
     model = encoder or reference_encoder()
-    centre = embed_photos(model, photos, size=size, scales=PHOTO_SCALES, progress=progress)
-    whole = embed_images(model, photos, size=size, progress=progress)
+    centre = np.empty((len(photos), model.feature_dim), dtype=np.float32)
+    whole = np.empty_like(centre)
+    with tqdm(total=len(photos), desc="frame photos", unit="photo", disable=not progress) as bar:
+        for start in range(0, len(photos), PHOTO_CHUNK):  # each photo decoded once
+            chunk = list(photos[start : start + PHOTO_CHUNK])
+            end = start + len(chunk)
+            centre[start:end] = embed_photos(model, chunk, size=size, scales=PHOTO_SCALES)
+            whole[start:end] = embed_images(model, chunk, size=size)
+            bar.update(len(chunk))
     whole_score, centre_score = best_similarity(whole, crops), best_similarity(centre, crops)
     close = whole_score > centre_score + margin
     vectors = np.where(close[:, None], whole, centre).astype(np.float32)

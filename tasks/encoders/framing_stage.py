@@ -16,7 +16,7 @@ from tasks.encoders.build import lite0_weights_path
 from tasks.encoders.embed import PHOTO_SCALES, embed_images
 from tasks.encoders.framing import CLOSE_UP_MARGIN, frame_photos, reference_encoder
 from tasks.encoders.versions import PRETRAINED_SIZE
-from tasks.frame_codec import decode_rgb
+from tasks.frame_codec import DecodedImages
 from tasks.stage_specs import FRAMING
 from tasks.warehouse.fingerprint import fingerprint_file
 from tasks.warehouse.location import WarehouseRoot
@@ -56,7 +56,7 @@ def photo_framing(
 
     def compute(fp: str) -> tuple[dict[str, pa.Table], dict[str, int]]:
         ids = data.photos["photo_id"].to_pylist()
-        photos = [decode_rgb(b) for b in data.photo_jpegs(ids)]
+        photos = DecodedImages(data.photo_jpegs(ids))
         encoder = reference_encoder()
         crops = embed_images(encoder, data.crop_images(), size=PRETRAINED_SIZE, progress=progress)
         computed.append(crops)

@@ -13,7 +13,7 @@ from tasks.datasets import load_env_data
 from tasks.encoders.embed import embed_images, embed_photos
 from tasks.encoders.framing_stage import photo_framing
 from tasks.encoders.versions import PRETRAINED, encoder_for
-from tasks.frame_codec import decode_rgb
+from tasks.frame_codec import DecodedImages
 from tasks.stage_specs import EMBED
 from tasks.warehouse.location import WarehouseRoot
 from tasks.warehouse.stages import StageKey, run_stage
@@ -35,7 +35,7 @@ def embed_task(
     photo_ids = data.photos["photo_id"].to_pylist()
 
     def compute(fp: str) -> tuple[dict[str, pa.Table], dict[str, Any]]:
-        photos = [decode_rgb(b) for b in data.photo_jpegs(photo_ids)]
+        photos = DecodedImages(data.photo_jpegs(photo_ids))
         model = encoder.load()
         if model_version == PRETRAINED and framing.reference_crops is not None:
             crop_vecs = framing.reference_crops  # the framing just embedded them so

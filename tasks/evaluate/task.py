@@ -17,7 +17,7 @@ from tasks.encoders.versions import PRETRAINED, embeddings_fingerprint, read_emb
 from tasks.evaluate.ranking import metrics_from_ranks, rank_queries
 from tasks.evaluate.sift import sift_scores
 from tasks.evaluate.tables import EvalRunInfo, build_eval_tables
-from tasks.frame_codec import decode_rgb
+from tasks.frame_codec import DecodedImages
 from tasks.stage_specs import EVALUATE
 from tasks.warehouse.fingerprint import code_version
 from tasks.warehouse.location import WarehouseRoot
@@ -42,8 +42,8 @@ def similarity(
     progress: bool,
 ) -> np.ndarray:
     if method == "sift":
-        crops = [decode_rgb(b) for b in data.crops["jpeg"].to_pylist()]
-        photos = [decode_rgb(b) for b in data.photo_jpegs(queries["photo_id"].to_pylist())]
+        crops = data.crop_images()
+        photos = DecodedImages(data.photo_jpegs(queries["photo_id"].to_pylist()))
         return sift_scores(photos, crops, max_keypoints=sift_keypoints)
     emb = read_embeddings(warehouse, data.env_id, model_version or PRETRAINED, data.map_version)
     q = np.stack([emb[i] for i in queries["photo_id"].to_pylist()])

@@ -9,7 +9,7 @@ would store them.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import cached_property
 
 import numpy as np
@@ -21,7 +21,7 @@ from tasks.encoders.embed import embed_images, embed_photos
 from tasks.encoders.framing import frame_photos
 from tasks.encoders.preprocess import Image
 from tasks.encoders.versions import PRETRAINED, encoder_for, read_embeddings
-from tasks.frame_codec import decode_rgb
+from tasks.frame_codec import DecodedImages
 from tasks.models_query import newest_models
 from tasks.warehouse.location import WarehouseRoot
 
@@ -77,7 +77,7 @@ class LocateContext:
         except FileNotFoundError:
             return {}
 
-    def embed_photos(self, photos: list[Image]) -> F32:
+    def embed_photos(self, photos: Sequence[Image]) -> F32:
         """The model's embeddings of photos, close-ups judged by the pretrained encoder."""
         ref = self.reference
         framing = frame_photos(photos, ref.crop_vectors, ref.encoder, size=ref.size)
@@ -104,7 +104,7 @@ class LocateContext:
                         "`bridgenav embed --model %s` stores them", self.model_version,
                         self.data.map_version, self.model_version)
         self.embeddings_source = "computed"
-        images = [decode_rgb(b) for b in jpegs()]
+        images = DecodedImages(jpegs())
         if photos:
             return self.embed_photos(images)
         return embed_images(self.encoder, images, size=self.size)

@@ -21,7 +21,7 @@ from tasks.datasets import current_map_version
 from tasks.encoders.embed import embed_images
 from tasks.encoders.framing import frame_photos, reference_encoder
 from tasks.encoders.versions import PRETRAINED_SIZE
-from tasks.frame_codec import decode_rgb
+from tasks.frame_codec import DecodedImages
 from tasks.photos.carry import carried_manual_links
 from tasks.photos.links import (
     Link,
@@ -61,8 +61,8 @@ def retrieval_links(
     if photos.num_rows == 0 or crops.num_rows == 0:
         return [], {}
     encoder = reference_encoder()
-    imgs = [decode_rgb(b) for b in photos["image_jpeg"].to_pylist()]
-    crop_imgs = [decode_rgb(b) for b in crops["jpeg"].to_pylist()]
+    imgs = DecodedImages(photos["image_jpeg"].to_pylist())
+    crop_imgs = DecodedImages(crops["jpeg"].to_pylist())
     crop_vecs = embed_images(encoder, crop_imgs, size=PRETRAINED_SIZE)
     photo_vecs = frame_photos(imgs, crop_vecs, encoder, size=PRETRAINED_SIZE).vectors
     names = photos["object_name"].to_pylist()
