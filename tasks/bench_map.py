@@ -230,6 +230,7 @@ def bench_map_quality(
         "instances_on_map_geometry": geometry
         | {
             "label_accuracy": geometry_labels["accuracy"],
+            "wrong_labels": geometry_labels["wrong"],
             "rule": "the map's instance labels on its own geometry: against the world's object "
             "masks fused by the map stage (these parameters) on the same poses, each of that "
             "map's instances standing for the object whose seen surface holds most of its "
@@ -247,11 +248,14 @@ def bench_map_quality(
             "n_frames": timing["frames"],
             "label_accuracy": labels["accuracy"],
             "label_accuracy_within_one_voxel": near_labels["accuracy"],
+            "wrong_labels": labels["wrong"],
+            "wrong_labels_within_one_voxel": near_labels["wrong"],
             "label_rule": "a crop is right when its instance is the one matched to the object "
             "covering most of its box ('instances' matching; the second figure with the "
             "within-one-voxel matching, which also gives target_crop_frames; "
             "target_crop_frames_on_truth: frames whose ground-truth box of the target passes "
-            "the crop size rule)",
+            "the crop size rule); wrong_labels counts the others by why: a box showing no "
+            "object, an instance matched to no object, or to another object than the box's",
             "instances_with_crops": len(set(crops["instance_id"].to_pylist())),
             "target_crop_frames": frames_per_target,
             "target_crop_frames_on_truth": {name: views[by_name[name]] for name in truth.targets},

@@ -9,9 +9,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pyarrow as pa
+import pytest
 
 from tasks.benchmark.ground_truth import (
     WorldTruth,
+    crop_label_accuracy,
     crop_view_frames,
     observed_samples,
     recall_by_crop_views,
@@ -94,3 +97,29 @@ def test_recall_is_split_by_how_often_objects_are_shown_at_crop_size() -> None:
     nothing_shown = recall_by_crop_views(matched, {}, min_frames=1)
     assert nothing_shown["shown"] == {"n_objects": 0, "recall": 0.0}
     assert nothing_shown["rarely_shown"]["n_objects"] == 4
+
+
+def _crops(rows: list[tuple[int, int, tuple[int, int, int, int]]]) -> pa.Table:
+    """Crops as (stamp_ns, instance_id, (x0, y0, x1, y1))."""
+    return pa.table({
+        "stamp_ns": [r[0] for r in rows],
+        "instance_id": [r[1] for r in rows],
+        **{k: [r[2][i] for r in rows] for i, k in enumerate(("x0", "y0", "x1", "y1"))},
+    })
+
+
+def test_crop_labels_are_right_only_for_the_instance_matched_to_the_boxs_object(
+    tmp_path: Path,
+) -> None:
+    _world(tmp_path)
+    truth = WorldTruth(tmp_path)
+    on_box = (W // 2 - 8, H // 2 - 8, W // 2 + 8, H // 2 + 8)  # the box's mask and a margin
+    crops = _crops([(1000, 5, on_box), (1000, 6, on_box), (1000, 7, on_box),
+                    (1000, 5, (0, 0, 6, 6))])
+    graded = crop_label_accuracy(truth, crops, {5: 0, 6: 1})
+    assert graded["correctly_labelled"] == 1
+    assert graded["accuracy"] == 0.25
+    assert graded["wrong"] == {"no_object_in_box": 1, "instance_unmatched": 1,
+                               "another_object": 1}
+    with pytest.raises(KeyError, match="stamp 2000"):
+        crop_label_accuracy(truth, _crops([(2000, 5, on_box)]), {5: 0})

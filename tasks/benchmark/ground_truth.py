@@ -289,21 +289,35 @@ def recall_by_crop_views(
 def crop_label_accuracy(
     truth: WorldTruth, crops: pa.Table, object_of_instance: dict[int, int]
 ) -> dict[str, Any]:
-    """Share of crops whose instance is the one matched to the object covering most of the box."""
+    """Share of crops whose instance is the one matched to the object covering most of the box,
+    and why the others are wrong: the box shows no object, the crop's instance is matched to
+    no object, or to another object than the box's."""
     cols = crops.select(["stamp_ns", "instance_id", "x0", "y0", "x1", "y1"]).to_pydict()
+    wrong = {"no_object_in_box": 0, "instance_unmatched": 0, "another_object": 0}
     correct = 0
     masks: dict[int, NDArray[np.int32]] = {}
     for i, stamp in enumerate(cols["stamp_ns"]):
         frame = truth.frame_of_stamp.get(int(stamp))
         if frame is None:
-            continue
+            raise KeyError(f"crop at stamp {stamp} is of no frame of the world's ground truth")
         if frame not in masks:
             masks = {frame: truth.mask(frame)}
         box = masks[frame][cols["y0"][i] : cols["y1"][i], cols["x0"][i] : cols["x1"][i]]
         ids = box[box >= 0]
         if ids.size == 0:
+            wrong["no_object_in_box"] += 1
             continue
-        majority = int(np.bincount(ids).argmax())
-        correct += object_of_instance.get(int(cols["instance_id"][i])) == majority
+        matched = object_of_instance.get(int(cols["instance_id"][i]))
+        if matched is None:
+            wrong["instance_unmatched"] += 1
+        elif matched == int(np.bincount(ids).argmax()):
+            correct += 1
+        else:
+            wrong["another_object"] += 1
     n = len(cols["stamp_ns"])
-    return {"crops": n, "correctly_labelled": correct, "accuracy": correct / n if n else 0.0}
+    return {
+        "crops": n,
+        "correctly_labelled": correct,
+        "accuracy": correct / n if n else 0.0,
+        "wrong": wrong,
+    }
