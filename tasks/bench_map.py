@@ -179,10 +179,11 @@ def bench_map_quality(
             wh, "segments", {"env_id": "world", "log_id": "world", "deblur": deblur}
         )
         map_config = MapConfig.model_validate((params or {}).get("map", {}))
-        masks_on_poses = fused_instance_voxels(
-            frames, poses, true_segments(truth, frames), map_config
+        masks = true_segments(truth, frames)
+        masks_on_poses = fused_instance_voxels(frames, poses, masks, map_config)
+        ceilings = map_ceilings(
+            truth, frames, poses, segments, seen, map_config, masks, masks_on_poses
         )
-        ceilings = map_ceilings(truth, frames, poses, segments, seen, map_config, masks_on_poses)
         geometry = score_on_map_geometry(truth, voxels, masks_on_poses, poses, seen)
         geometry_labels = crop_label_accuracy(truth, crops, geometry.pop("object_of_instance"))
     rule = CropConfig.model_validate((params or {}).get("crops", {}))

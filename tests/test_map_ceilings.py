@@ -94,13 +94,13 @@ def test_the_ceilings_score_the_segments_and_poses_given(
     exact = true_poses(truth, frames)
     masks = true_segments(truth, frames)
     same = map_ceilings(
-        truth, frames, exact, masks, seen, MapConfig(), _masks_map(frames, exact, masks)
+        truth, frames, exact, masks, seen, MapConfig(), masks, _masks_map(frames, exact, masks)
     )
     assert same["true_poses"] == same["true_masks"] == same["true_poses_and_masks"]
 
     moved = _jittered(exact, 0.01)
     jittered = map_ceilings(
-        truth, frames, moved, masks, seen, MapConfig(), _masks_map(frames, moved, masks)
+        truth, frames, moved, masks, seen, MapConfig(), masks, _masks_map(frames, moved, masks)
     )
     assert jittered["true_poses"] == same["true_poses"]
     assert jittered["true_poses_and_masks"] == same["true_poses_and_masks"]
@@ -109,7 +109,7 @@ def test_the_ceilings_score_the_segments_and_poses_given(
 
     empty = masks.filter(pa.array([False] * masks.num_rows))
     none = map_ceilings(
-        truth, frames, exact, empty, seen, MapConfig(), _masks_map(frames, exact, masks)
+        truth, frames, exact, empty, seen, MapConfig(), masks, _masks_map(frames, exact, masks)
     )
     assert none["true_poses"]["n_map_instances"] == 0
     assert none["true_masks"]["n_map_instances"] > 0

@@ -122,14 +122,15 @@ def map_ceilings(
     segments: pa.Table,
     seen: dict[int, NDArray[np.bool_]],
     config: MapConfig,
+    masks: pa.Table,
     masks_on_poses: pa.Table,
 ) -> dict[str, Any]:
     """Instance precision / recall / IoU (as bench map scores the pipeline's map) of the map
-    fused from the pipeline's segments on true poses, from true masks on the pipeline's
-    ``poses`` (``masks_on_poses``: fused_instance_voxels of true_segments on them, which the
-    caller also grades the map's labels against), and from true masks on true poses."""
+    fused from the pipeline's segments on true poses, from true masks (``masks``:
+    true_segments) on the pipeline's ``poses`` (``masks_on_poses``: fused_instance_voxels of
+    them there, which the caller also grades the map's labels against), and from true masks on
+    true poses."""
     exact = true_poses(truth, frames)
-    masks = true_segments(truth, frames)
     return {
         "true_poses": _scores(
             truth, fused_instance_voxels(frames, exact, segments, config), exact, seen

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import torch
@@ -65,6 +65,17 @@ def photo_view(photo: Image, fraction: float) -> Image:
 PHOTO_CHUNK = 64
 
 
+def photo_chunks(
+    photos: Sequence[Image], desc: str, progress: bool
+) -> Iterator[tuple[slice, list[Image]]]:
+    """The photos PHOTO_CHUNK at a time, each read once, with where they go in the output."""
+    with tqdm(total=len(photos), desc=desc, unit="photo", disable=not progress) as bar:
+        for start in range(0, len(photos), PHOTO_CHUNK):
+            chunk = list(photos[start : start + PHOTO_CHUNK])
+            yield slice(start, start + len(chunk)), chunk
+            bar.update(len(chunk))
+
+
 def embed_photos(
     encoder: Encoder,
     photos: Sequence[Image],
@@ -86,14 +97,9 @@ def embed_photos(
     if close_up is not None and len(close_up) != len(photos):
         raise ValueError(f"close_up marks {len(close_up)} photos, not {len(photos)}")
     out = np.empty((len(photos), encoder.feature_dim), dtype=np.float32)
-    with tqdm(total=len(photos), desc="embed photos", unit="photo", disable=not progress) as bar:
-        for start in range(0, len(photos), PHOTO_CHUNK):
-            chunk = list(photos[start : start + PHOTO_CHUNK])
-            out[start : start + len(chunk)] = _embed_chunk(
-                encoder, chunk, size, scales,
-                None if close_up is None else close_up[start : start + len(chunk)], device,
-            )
-            bar.update(len(chunk))
+    for rows, chunk in photo_chunks(photos, "embed photos", progress):
+        marks = None if close_up is None else close_up[rows]
+        out[rows] = _embed_chunk(encoder, chunk, size, scales, marks, device)
     return out
 
 

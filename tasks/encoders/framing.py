@@ -16,11 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from tqdm import tqdm
 
 from tasks.encoders.base import Encoder
 from tasks.encoders.build import build_encoder
-from tasks.encoders.embed import PHOTO_CHUNK, PHOTO_SCALES, embed_images, embed_photos
+from tasks.encoders.embed import PHOTO_SCALES, embed_images, embed_photos, photo_chunks
 from tasks.encoders.preprocess import Image
 from tasks.encoders.versions import PRETRAINED_SIZE
 
@@ -62,13 +61,9 @@ def frame_photos(
     model = encoder or reference_encoder()
     centre = np.empty((len(photos), model.feature_dim), dtype=np.float32)
     whole = np.empty_like(centre)
-    with tqdm(total=len(photos), desc="frame photos", unit="photo", disable=not progress) as bar:
-        for start in range(0, len(photos), PHOTO_CHUNK):  # each photo decoded once
-            chunk = list(photos[start : start + PHOTO_CHUNK])
-            end = start + len(chunk)
-            centre[start:end] = embed_photos(model, chunk, size=size, scales=PHOTO_SCALES)
-            whole[start:end] = embed_images(model, chunk, size=size)
-            bar.update(len(chunk))
+    for rows, chunk in photo_chunks(photos, "frame photos", progress):
+        centre[rows] = embed_photos(model, chunk, size=size, scales=PHOTO_SCALES)
+        whole[rows] = embed_images(model, chunk, size=size)
     whole_score, centre_score = best_similarity(whole, crops), best_similarity(centre, crops)
     close = whole_score > centre_score + margin
     vectors = np.where(close[:, None], whole, centre).astype(np.float32)
