@@ -20,6 +20,7 @@ from tasks.mapping import InstanceMap, MapConfig, render_instance_mask
 from tasks.mapping.build import LogForMap
 from tasks.mapping.build import build_map as build_map_from_logs
 from tasks.mapping.evaluate import match_instances
+from tasks.mapping.observation import OUTLINE_GAP_PX
 from tasks.mapping.voxel_keys import lookup, pack, unpack, voxel_indices
 from tasks.o3d import o3d
 from tasks.segment.labels_io import labels_to_png
@@ -493,3 +494,45 @@ def test_building_from_tables_equals_integrating_frame_by_frame(frames: list[Fra
         np.testing.assert_array_equal(ours[name], theirs[name], err_msg=name)
     assert threaded.instances() == serial.instances()
     assert len(threaded.instances()) >= 4
+
+
+def cut_at_right(
+    labels: NDArray[np.int32], depth: NDArray[np.float32], obj: int
+) -> tuple[NDArray[np.int32], NDArray[np.float32], tuple[float, float, float, float]]:
+    """The frame cropped so that its right edge runs through the middle of object ``obj``, as
+    the image cuts short a furniture edge it shows; intrinsics move with the crop."""
+    cols = np.nonzero((labels == obj).any(axis=0))[0]
+    right = int(cols[len(cols) // 2])
+    left = max(0, right - 320)
+    fx, fy, cx, cy = INTRINSICS
+    return labels[:, left:right], depth[:, left:right], (fx, fy, cx - left, cy)
+
+
+@pytest.mark.parametrize("rule", [None, 1])
+def test_an_instance_only_ever_cut_short_is_dropped(
+    scene: Scene, frames: list[Frame], rule: int | None
+) -> None:
+    # Object 3 always runs out of the right edge of the image; the other objects are seen
+    # whole in some frames. Segments are the true masks: a segmentation that split object 3
+    # would show its left piece whole.
+    m = InstanceMap(MapConfig(min_whole_views=rule))
+    whole_views = dict.fromkeys(scene.object_points, 0)
+    g = OUTLINE_GAP_PX
+    for labels, depth, pose in frames:
+        if not (labels == 3).any():
+            continue
+        crop_labels, crop_depth, intrinsics = cut_at_right(labels, depth, 3)
+        for obj in whole_views:
+            region = crop_labels == obj
+            clear = not (region[:, :g].any() or region[:, -g:].any())
+            whole_views[obj] += int(region.sum() > m.config.min_segment_px and clear)
+        m.integrate(crop_labels, crop_depth, intrinsics, pose)
+    m.finalize()
+    kept = set(gt_to_instance(scene, m))
+    seen_whole = {obj for obj, n in whole_views.items() if n >= m.config.min_observations}
+    assert whole_views[3] == 0
+    assert seen_whole == set(scene.object_points) - {3}
+    if rule is None:
+        assert kept == set(scene.object_points)
+    else:
+        assert kept == seen_whole

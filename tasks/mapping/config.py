@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, Field
+
+ImageEdge = Literal["top", "bottom", "left", "right"]
 
 
 class MapConfig(BaseModel):
@@ -81,6 +85,33 @@ class MapConfig(BaseModel):
     )
     outline_step_m: float = Field(
         default=0.03, gt=0, description="depth step that counts as an outline standing out, metres"
+    )
+    min_whole_views: int | None = Field(
+        default=None,
+        ge=1,
+        description="finalize() drops instances fewer of whose segments than this were seen"
+        " whole: clear of the image edges in whole_view_edges, with at most max_hidden_outline"
+        " of their outline samples hidden by something nearer. Segmentation passes a piece of"
+        " a wall seen through a gap, or a furniture edge running out of the side of the image,"
+        " only where an occluder or the image edge cuts it short; seen whole it is too big to"
+        " be an object. None (the default; see README, map quality and retrieval) keeps every"
+        " instance",
+    )
+    whole_view_edges: tuple[ImageEdge, ...] = Field(
+        default=("left", "right"),
+        description="image edges a segment seen whole must keep clear of. The top is not one:"
+        " objects on shelves above the camera run out of it whenever the robot is near them."
+        " Adding 'bottom' also drops table legs and the feet of walls (a robot's camera rides"
+        " high enough to see objects on supports above the image's bottom edge), but a"
+        " hand-held camera close to a table cuts the objects on it at the bottom edge",
+    )
+    max_hidden_outline: float = Field(
+        default=0.5,
+        ge=0,
+        le=1,
+        description="share of a segment's outline samples that may be hidden by something"
+        " nearer (the measured depth just outside lies more than outline_step_m in front of"
+        " the segment's surface carried on) for it to count as seen whole",
     )
     merge_min_frames: int = Field(
         default=1000, ge=1, description="co-occurring frames after which two instances are merged"

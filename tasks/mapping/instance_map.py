@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from tasks.mapping.association import best_partner, greedy_one_to_one, segment_overlaps
 from tasks.mapping.config import MapConfig
-from tasks.mapping.observation import FrameObservation, observe_frame
+from tasks.mapping.observation import FLUSH, STEPS, WHOLE, FrameObservation, observe_frame
 from tasks.mapping.occupancy import (
     FREE,
     OCCUPIED,
@@ -72,7 +72,8 @@ class InstanceMap:
         self._point_sums: F64 = np.empty((0, 3), dtype=np.float64)
         self._point_counts: I32 = np.empty(0, dtype=np.int32)
         self._observations: dict[int, int] = {}
-        self._outline: dict[int, I64] = {}  # instance -> [depth steps, flush] outline samples
+        # instance -> [depth-step outline samples, flush ones, views seen whole, views sampled]
+        self._outline: dict[int, I64] = {}
         self._class_names: dict[int, str | None] = {}
         self._co_occurrence: dict[tuple[int, int], int] = {}
         self._merged_into: dict[int, int] = {}
@@ -107,7 +108,8 @@ class InstanceMap:
         self._vote(frame.keys, frame.points, lut[frame.segs])
         if frame.outline is not None:
             for seg_id, inst in assignment.items():
-                self._outline[inst] += frame.outline[[2 * seg_id + 1, 2 * seg_id]]
+                row = frame.outline[seg_id]
+                self._outline[inst] += (row[STEPS], row[FLUSH], row[WHOLE], 1)
         self._merge_co_occurring()
         return {seg: self._canonical(inst) for seg, inst in assignment.items()}
 
@@ -150,7 +152,7 @@ class InstanceMap:
         inst = self._next_id
         self._next_id += 1
         self._observations[inst] = 0
-        self._outline[inst] = np.zeros(2, dtype=np.int64)
+        self._outline[inst] = np.zeros(4, dtype=np.int64)
         self._class_names[inst] = None
         return inst
 
@@ -257,6 +259,8 @@ class InstanceMap:
         # join it, and the object's outline would carry the piece past the rule.
         if self.config.min_outline_steps is not None:
             survivors = [i for i in survivors if self._stands_out(i, self.config.min_outline_steps)]
+        if self.config.min_whole_views is not None:
+            survivors = [i for i in survivors if self._seen_whole(i, self.config.min_whole_views)]
         if self.config.merge_touching_contact is not None:
             survivors = self._join_touching(
                 labelled, survivors, self.config.merge_touching_contact
@@ -295,13 +299,19 @@ class InstanceMap:
     def _stands_out(self, inst: int, min_share: float) -> bool:
         """Whether at least ``min_share`` of the instance's outline samples are depth steps
         (an instance with no outline sample with valid depth on both sides is kept)."""
-        steps, flush = (int(x) for x in self._outline[inst])
+        steps, flush = (int(x) for x in self._outline[inst][:2])
         return steps + flush == 0 or steps >= min_share * (steps + flush)
+
+    def _seen_whole(self, inst: int, min_views: int) -> bool:
+        """Whether at least ``min_views`` of the instance's segments were seen whole (an
+        instance with no sampled view, as in a map loaded from its arrays, is kept)."""
+        whole, views = (int(x) for x in self._outline[inst][2:])
+        return views == 0 or whole >= min_views
 
     def outline_step_share(self) -> dict[int, float | None]:
         """Per instance, the share of its outline samples that were depth steps."""
         return {
-            i: (float(o[0]) / float(o.sum()) if o.sum() else None)
+            i: (float(o[0]) / float(o[:2].sum()) if o[:2].sum() else None)
             for i, o in sorted(self._outline.items())
         }
 
@@ -440,7 +450,7 @@ class InstanceMap:
         ids = np.asarray(arrays["summary_ids"]).tolist()
         obs = np.asarray(arrays["summary_observations"]).tolist()
         m._observations = dict(zip(ids, obs, strict=True))
-        m._outline = {i: np.zeros(2, dtype=np.int64) for i in ids}
+        m._outline = {i: np.zeros(4, dtype=np.int64) for i in ids}
         m._class_names = dict.fromkeys(ids)
         m._next_id = max(ids, default=0) + 1
         return m

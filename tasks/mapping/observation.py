@@ -20,8 +20,14 @@ F64 = NDArray[np.float64]
 Intrinsics = tuple[float, float, float, float]
 
 #: How far outside a segment (full-resolution pixels) its outline is sampled: past the mixed
-#: depth of the edge pixels themselves.
+#: depth of the edge pixels themselves. Segments this close to an image edge touch it.
 OUTLINE_GAP_PX = 6
+
+#: Columns of FrameObservation.outline.
+STEPS, FLUSH, WHOLE = 0, 1, 2
+#: Kinds of outline sample: the depth just outside lies beyond the segment's surface, about on
+#: it, or nearer (something in front covers the outline).
+_STEP, _FLUSH, _HIDDEN = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -29,8 +35,9 @@ class FrameObservation:
     """``points`` (world, metres) and ``segs`` (0 background, 1..N segments) of the fused depth
     pixels, ordered by ``keys``, their instance-voxel keys (ascending; pixels of one voxel in
     image order); ``occupancy_keys`` the distinct occupancy voxels they hit (ascending);
-    ``outline`` per segment id s the outline samples that were depth steps at [2s + 1] and
-    flush at [2s] (None: the image is too small to sample)."""
+    ``outline`` per segment id s: [s, STEPS] and [s, FLUSH] its outline samples that were depth
+    steps and flush, [s, WHOLE] 1 when the segment was seen whole (see ``_seen_whole``), else 0
+    (None: the image is too small to sample)."""
 
     points: F64
     segs: I32
@@ -99,10 +106,10 @@ def _outline_counts(
 ) -> I64 | None:
     """Sample each segment's outline: just outside it, is the measured depth further than the
     segment's own surface carried on across the outline (it stands out in front of what is
-    behind it), or about there (a surface the segmentation cut)? The surface is carried on
-    in inverse depth, which is linear across the image for a plane, so a table seen at a
-    grazing angle is flush however fast its depth grows. Samples where something nearer
-    covers the outline count as neither."""
+    behind it), about there (a surface the segmentation cut), or nearer (something in front
+    hides the outline)? The surface is carried on in inverse depth, which is linear across the
+    image for a plane, so a table seen at a grazing angle is flush however fast its depth grows.
+    Returns the FrameObservation.outline columns."""
     s = config.pixel_stride
     segs = np.asarray(labels[::s, ::s], dtype=np.int64)
     depth = np.asarray(depth_m[::s, ::s], dtype=np.float64)
@@ -118,7 +125,27 @@ def _outline_counts(
         carried = 2.0 / d[edge] - 1.0 / d_in[edge]
         expected = np.where(carried > 0, 1.0 / np.maximum(carried, 1e-9), np.inf)
         diff = d_out[edge] - expected
-        step, flush = diff > config.outline_step_m, np.abs(diff) <= config.outline_step_m
-        counted = step | flush
-        codes.append(seg[edge][counted] * 2 + step[counted])
-    return np.bincount(np.concatenate(codes), minlength=2 * (int(segs.max()) + 1))
+        step_m = config.outline_step_m
+        kind = np.select([diff > step_m, diff < -step_m], [_STEP, _HIDDEN], _FLUSH)
+        codes.append(seg[edge] * 3 + kind)
+    n = int(segs.max()) + 1
+    samples = np.bincount(np.concatenate(codes), minlength=3 * n).reshape(n, 3)
+    whole = _seen_whole(config, segs, g, samples)
+    return np.column_stack([samples[:, _STEP], samples[:, _FLUSH], whole]).astype(np.int64)
+
+
+def _seen_whole(config: MapConfig, segs: I64, g: int, samples: I64) -> NDArray[np.bool_]:
+    """Per segment id, whether the frame shows the segment whole: clear of the image edges in
+    ``config.whole_view_edges``, and with at most ``config.max_hidden_outline`` of its outline
+    samples hidden by something nearer."""
+    bands = {
+        "top": segs[:g],
+        "bottom": segs[-g:],
+        "left": segs[:, :g],
+        "right": segs[:, -g:],
+    }
+    cut = np.zeros(len(samples), dtype=bool)
+    for edge in config.whole_view_edges:
+        cut[bands[edge].ravel()] = True
+    hidden = samples[:, _HIDDEN] > config.max_hidden_outline * samples.sum(axis=1)
+    return np.asarray(~cut & ~hidden)
