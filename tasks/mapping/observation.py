@@ -116,6 +116,7 @@ def _outline_counts(
     g = max(1, round(OUTLINE_GAP_PX / s))
     if min(segs.shape) <= 2 * g:
         return None
+    step_m = config.outline_step_m
     codes = []
     for (seg, seg_out, seg_in), (d, d_out, d_in) in zip(
         _outline_views(segs, g), _outline_views(depth, g), strict=True
@@ -125,7 +126,6 @@ def _outline_counts(
         carried = 2.0 / d[edge] - 1.0 / d_in[edge]
         expected = np.where(carried > 0, 1.0 / np.maximum(carried, 1e-9), np.inf)
         diff = d_out[edge] - expected
-        step_m = config.outline_step_m
         kind = np.select([diff > step_m, diff < -step_m], [_STEP, _HIDDEN], _FLUSH)
         codes.append(seg[edge] * 3 + kind)
     n = int(segs.max()) + 1
